@@ -176,7 +176,9 @@ def serve(settings: DriveSettings, runtime: Runtime) -> None:
                         "degraded" if c else "ok",
                         f"collided with {c.what} at t={c.t:.2f}s" if c else "driving",
                     )
-            time.sleep(max(0.0, min(next_tick - time.monotonic(), 0.005)))
+            # Commands take effect at the next step (they are stamped on the simulation
+            # clock), so waking before it would only burn CPU the reaction path needs.
+            time.sleep(max(0.0, next_tick - time.monotonic()))
         for publish in status.values():
             publish("stopping", "")
         time.sleep(0.05)

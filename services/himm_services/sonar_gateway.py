@@ -154,7 +154,9 @@ def serve(settings: SonarSettings, runtime: Runtime) -> None:
                 for robot, publish in status.items():
                     ok = sonars[robot].truth.span is not None
                     publish("ok" if ok else "degraded", "scanning" if ok else "waiting for the robot's pose")
-            time.sleep(max(0.0, min(min(next_start.values()) + period - time.time(), 0.002)))
+            # Poses that arrive meanwhile wait in the inbox: they are read, in order,
+            # before the next scan is made, so there is no reason to wake earlier.
+            time.sleep(max(0.0, min(next_start.values()) + period - time.time()))
         for publish in status.values():
             publish("stopping", "")
         time.sleep(0.05)

@@ -104,8 +104,12 @@ def test_fig4_in_real_time_reaches_the_goal_despite_garbage_on_every_topic(stack
     res, (ox, oy, _) = info["resolution"], info["origin"]
     # The 1.9 cm pole at (4.3, 3.4) is in the permanent map: an occupied (0) pixel within a cell of it.
     col, row = int((4.3 - ox) / res), image.height - 1 - int((3.4 - oy) / res)
-    near = [image.getpixel((c, r)) for c in range(col - 2, col + 3) for r in range(row - 2, row + 3)
-            if 0 <= c < image.width and 0 <= r < image.height]
+    near = [
+        image.getpixel((c, r))
+        for c in range(col - 2, col + 3)
+        for r in range(row - 2, row + 3)
+        if 0 <= c < image.width and 0 <= r < image.height
+    ]
     assert 0 in near, f"no occupied pixel at the pole: {near}"
 
 
@@ -156,6 +160,7 @@ def test_killing_the_mapper_restarts_it_and_the_planner_resyncs_to_the_new_map(s
     )
     # A new mapper means a new map_id: the planner notices and resyncs rather than diverging.
     assert probe.wait_for(lambda: probe.counter("planner", "resyncs") >= 2, 20, supervisor)
+
     # The archive noticed the new map too, and follows it.
     def archive_has_two_maps() -> bool:
         maps = httpx.get(f"{supervisor.api}/maps", params={"robot_id": "r1"}, timeout=10).json()["maps"]

@@ -7,6 +7,9 @@
   planner's work plus two zenoh hops. p50 and p99 over the measurement window.
 * ``cpu_share``: CPU time of each service process over the window / wall time
   (1.0 = one core).
+* ``probe_cpu_share`` and ``other_cpu_share``: the same for this benchmark's own
+  process and for everything else on the machine. The figures are only as good as
+  the machine was quiet: a run beside other work shows it here.
 * ``max_realtime_robots``: the largest number of simulated robots (tried in
   increasing steps) for which every robot's scans keep their 160 ms period (no
   scan skipped by the sonar gateway, >= 95% of the expected commands) and the
@@ -114,6 +117,18 @@ def _cpu(supervisor: Supervisor) -> dict[str, tuple[int, float]]:
     return out
 
 
+def _machine_busy() -> float:
+    """CPU seconds the whole machine has spent busy since boot (all cores)."""
+    t = psutil.cpu_times()
+    # guest time is already inside user and nice on Linux
+    return sum(getattr(t, f, 0.0) for f in ("user", "nice", "system", "irq", "softirq", "steal"))
+
+
+def _own_cpu() -> float:
+    times = psutil.Process().cpu_times()
+    return times.user + times.system
+
+
 def _cpu_share(
     before: dict[str, tuple[int, float]], after: dict[str, tuple[int, float]], elapsed: float
 ) -> dict[str, float | None]:
@@ -152,14 +167,17 @@ def measure(
 
         threading.Thread(target=keep, daemon=True).start()
         probe.collect(warmup)
-        cpu0, t0 = _cpu(supervisor), time.monotonic()
+        cpu0, busy0, own0, t0 = _cpu(supervisor), _machine_busy(), _own_cpu(), time.monotonic()
         latencies, commands, scans, skipped = probe.collect(window)
-        cpu1, elapsed = _cpu(supervisor), time.monotonic() - t0
+        cpu1, busy1, own1 = _cpu(supervisor), _machine_busy(), _own_cpu()
+        elapsed = time.monotonic() - t0
         stop.set()
     finally:
         probe.close()
         supervisor.stop()
     expected = robots * window / SCAN_PERIOD
+    stack_cpu = sum(after - cpu0[name][1] for name, (_, after) in cpu1.items() if name in cpu0)
+    probe_cpu = own1 - own0
     p99 = _percentile(latencies, 99)
     return {
         "robots": robots,
@@ -171,6 +189,8 @@ def measure(
         "commands_share": round(sum(commands.values()) / expected, 3) if expected else 0.0,
         "scans_skipped": skipped,
         "cpu_share": _cpu_share(cpu0, cpu1, elapsed),
+        "probe_cpu_share": round(probe_cpu / elapsed, 3),
+        "other_cpu_share": round(max(0.0, busy1 - busy0 - stack_cpu - probe_cpu) / elapsed, 3),
         "restarts": sum(c.restarts for c in supervisor.children.values()),
         "realtime": (
             p99 is not None
@@ -254,6 +274,7 @@ def readme_section(result: dict[str, Any]) -> str:
                 f"{step['commands_share']:.0%}",
                 step["scans_skipped"],
                 ", ".join(f"{name} {share:.2f}" for name, share in cpu.items() if share is not None),
+                f"{step['probe_cpu_share']:.2f} / {step['other_cpu_share']:.2f}",
                 "yes" if step["realtime"] else "no",
             ]
         )
@@ -267,6 +288,7 @@ def readme_section(result: dict[str, Any]) -> str:
                 "commands per scan",
                 "scans skipped",
                 "CPU share per service (1.0 = one core)",
+                "probe / rest of the machine",
                 "real time",
             ],
             rows,
