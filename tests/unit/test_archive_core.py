@@ -3,6 +3,7 @@ on the interval, on going offline and on a map change."""
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 
 import numpy as np
@@ -79,13 +80,15 @@ def sync(core: ArchiveCore, mapper: Mapper, now: float) -> None:
     core.on_query_done(robot, query, now)
 
 
-def test_a_new_robot_is_synced_from_a_snapshot_and_archived_on_the_interval(setup) -> None:
+def test_a_new_robot_is_synced_from_a_snapshot_and_archived_on_the_interval(setup, caplog) -> None:
     core, repo, registry, counters = setup
     mapper = Mapper()
     core.on_liveliness(ALIVE, True, 0.0)
     core.on_delta(mapper.delta(), 0.0)
     assert registry.view("r1").state == "empty"
-    sync(core, mapper, 0.1)
+    with caplog.at_level(logging.INFO):
+        sync(core, mapper, 0.1)
+    assert "synced map m1 at seq 1" in caplog.text and "lost" not in caplog.text
     assert registry.view("r1").state == "synced" and registry.view("r1").online
     core.due_versions(0.2)
     assert [v.seq for v in repo.versions("r1.m1")] == [1]
@@ -231,7 +234,7 @@ def test_robots_sharing_a_mappers_map_id_get_a_map_each(setup) -> None:
     assert registry.live_map_ids() == {"r1.shared", "r2.shared"}
 
 
-def test_a_lost_last_delta_is_found_by_the_idle_probe(setup) -> None:
+def test_a_lost_last_delta_is_found_by_the_idle_probe(setup, caplog) -> None:
     core, _, registry, counters = setup
     core.idle_probe_s = 5.0
     mapper = Mapper()
@@ -242,7 +245,9 @@ def test_a_lost_last_delta_is_found_by_the_idle_probe(setup) -> None:
     assert registry.view("r1").state == "synced" and registry.view("r1").seq == 1
     assert core.due_queries(3.0) == []  # not quiet for long enough yet
     [(robot, query)] = core.due_queries(6.5)
-    core.on_snapshot(robot, query, mapper.snapshot(), 6.5)
+    with caplog.at_level(logging.INFO):
+        core.on_snapshot(robot, query, mapper.snapshot(), 6.5)
+    assert "the mapper is at seq 2, the replica was at 1: a delta was lost" in caplog.text
     core.on_query_done(robot, query, 6.5)
     assert registry.view("r1").seq == 2 and counters.get("idle_probes") == 1
     assert core.due_queries(8.0) == []  # the next probe waits another idle period

@@ -319,6 +319,8 @@ class ArchiveCore:
             return
         if replica.grid is not None and replica.map_id != snapshot.map_id:
             self._write(robot, entry, now, "map change")
+        behind_on_same_map = replica.state is ReplicaState.SYNCED and replica.map_id == snapshot.map_id
+        seq_before = replica.seq
         try:
             with self.registry.lock:
                 replica.on_snapshot(snapshot)
@@ -329,12 +331,12 @@ class ArchiveCore:
             self.counters.add("snapshots_rejected")
             log.warning("rejected a snapshot of %s (map %s): %s", robot, snapshot.map_id, exc)
             return
-        if replica.state is ReplicaState.SYNCED and replica.map_id == snapshot.map_id:
+        if behind_on_same_map:
             log.info(
-                "robot %s: the mapper is at seq %d, the replica at %d: a delta was lost",
+                "robot %s: the mapper is at seq %d, the replica was at %d: a delta was lost",
                 robot,
                 snapshot.seq,
-                replica.seq,
+                seq_before,
             )
         self.counters.add("resyncs")
         entry.unanswered = 0
