@@ -9,6 +9,7 @@ from __future__ import annotations
 import importlib
 import importlib.metadata
 import re
+import tomllib
 from pathlib import Path
 
 import pytest
@@ -95,3 +96,8 @@ def test_the_dockerfile_builds_one_image_with_the_whole_project() -> None:
     text = (REPO / "deploy" / "Dockerfile").read_text()
     for part in ("COPY shared", "COPY services", "COPY proto", "pip install ."):
         assert part in text
+    # The build reads these files: an image built without one fails at `pip install .`.
+    project = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]
+    copied = {name for line in text.splitlines() if line.startswith("COPY ") for name in line.split()[1:-1]}
+    for needed in ["pyproject.toml", project["readme"], *project.get("license-files", [])]:
+        assert needed in copied, f"the Dockerfile does not copy {needed}"
