@@ -293,8 +293,11 @@ def readme_section(result: dict[str, Any]) -> str:
             ],
             rows,
         )
-        + f"\nScan -> command latency through the mapper and planner and two zenoh hops, on "
-        f"`{result['course']}`, {result['window_s']:.0f} s per step, {result['machine']['cpus']} CPUs. "
+        + "\nReaction: from a scan's arrival at a probe to the arrival of the drive command computed "
+        "from it, i.e. the mapper's and the planner's work and three zenoh transfers (sonar gateway -> "
+        "mapper -> planner -> probe), each through the router. "
+        f"On `{result['course']}`, {result['window_s']:.0f} s per step (40 s with one robot), "
+        f"{result['machine']['cpus']} CPUs; the probe's CPU and the rest of the machine's are in cores. "
         f"Floors: p99 <= {floors['reaction_p99_ms_one_robot']:.0f} ms with one robot, >= "
         f"{floors['max_realtime_robots']} robots in real time (p99 < {REALTIME_P99_MS:.0f} ms); "
         f"largest real-time fleet measured: {result['max_realtime_robots']}; met: {result['meets_floors']}.\n"
