@@ -68,8 +68,7 @@ def _bench_archive(args: argparse.Namespace) -> int:
     from himm_services.bench import archive
 
     result = archive.run(requests=args.requests, cold=args.cold)
-    _emit(result, args.json)
-    return 0
+    return _report(args, result, "bench-archive", archive.readme_section)
 
 
 def _bench_stack(args: argparse.Namespace) -> int:
@@ -342,7 +341,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--requests", type=_positive_int, default=400, help="requests per scenario and client count (400)"
     )
     bench_archive.add_argument(
-        "--cold", type=_positive_int, default=16, help="first-render PNG requests per client count (16)"
+        "--cold", type=_positive_int, default=40, help="first-render PNG requests per client count (40)"
+    )
+    bench_archive.add_argument(
+        "--update-readme", type=Path, metavar="README", help="also rewrite the archive table in README.md"
     )
     bench_archive.set_defaults(handler=_bench_archive)
 

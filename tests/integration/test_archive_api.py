@@ -420,6 +420,7 @@ def test_health_and_metrics(archive: Archive, http: httpx.Client) -> None:
         "himm_archive_resyncs_total",
         "himm_archive_malformed_messages_total",
         "himm_archive_deltas_applied_total",
+        "himm_archive_tile_cache_misses_total",
     ):
         assert name in text
     assert "http_request_duration_seconds_bucket" in text

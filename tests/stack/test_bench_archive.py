@@ -15,3 +15,6 @@ def test_the_archive_benchmark_reports_latency_and_throughput() -> None:
             assert figures["requests"] > 0 and 0 < figures["p50_ms"] <= figures["p99_ms"]
             assert figures["requests_per_s"] > 0
     assert set(result["measured"]) == set(result["floors"]) and isinstance(result["meets_floors"], bool)
+    table = archive.readme_section(result)
+    assert table.count("\n| 1000 x 1000 PNG") == 4 and "p99 <= 100 ms" in table
+    assert f"Floors met: {result['meets_floors']}." in table

@@ -84,6 +84,36 @@ def test_a_damaged_version_is_never_served(repo: SQLiteRepository) -> None:
         repo.load_raster("m1", 1)
 
 
+def test_a_version_read_after_another_decodes_only_its_changed_tiles(tmp_path: Path) -> None:
+    repo = SQLiteRepository(tmp_path / "archive.sqlite3")
+    grid = grid_with(8)
+    repo.write_version(new(grid, seq=1))
+    grid.apply_delta([[3, 3]], [15])  # one tile changes
+    repo.write_version(new(grid, seq=2))
+    tiles = repo.versions("m1")[0].tiles
+    repo.load_raster("m1", 1)
+    assert (repo.tile_cache.hits, repo.tile_cache.misses) == (0, tiles)
+    _, second = repo.load_raster("m1", 2)
+    assert (repo.tile_cache.hits, repo.tile_cache.misses) == (tiles - 1, tiles + 1)
+    assert np.array_equal(second.state, raster_of(grid.dense()).state)
+    repo.close()
+
+
+def test_without_a_tile_cache_every_load_decodes_and_checks_every_tile(tmp_path: Path) -> None:
+    repo = SQLiteRepository(tmp_path / "archive.sqlite3", tile_cache_mb=0)
+    grid = grid_with(9)
+    repo.write_version(new(grid))
+    for _ in range(2):
+        _, raster = repo.load_raster("m1", 1)
+        assert np.array_equal(raster.state, raster_of(grid.dense()).state)
+    assert len(repo.tile_cache) == 0 and repo.tile_cache.hits == 0
+    with sqlite3.connect(repo.path) as conn:
+        conn.execute("DELETE FROM blobs WHERE hash = (SELECT hash FROM blobs LIMIT 1)")
+    with pytest.raises(StorageError, match="missing"):
+        repo.load_raster("m1", 1)
+    repo.close()
+
+
 def test_deleting_leaves_a_tombstone(repo: SQLiteRepository) -> None:
     repo.write_version(new(grid_with(4)))
     repo.write_version(new(grid_with(5), map_id="m2"))

@@ -29,6 +29,7 @@ def test_the_readme_has_its_generated_sections_filled() -> None:
     assert "<!-- himm:eval-nav -->\n| planner" in text
     assert "<!-- himm:eval-maps -->\n| mode | mapper" in text
     assert "<!-- himm:bench-stack -->\n| robots" in text
+    assert "<!-- himm:bench-archive -->\n| request" in text
 
 
 def test_ci_runs_exactly_the_readme_test_command() -> None:

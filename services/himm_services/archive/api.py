@@ -394,7 +394,7 @@ def create_app(
     """The archive's FastAPI app over ``repo`` (archived maps) and ``registry`` (live grids)."""
     counters = counters if counters is not None else Counters()
     cache_bytes = settings.cache_mb * 1024 * 1024
-    rasters = ByteLRU(cache_bytes * 3 // 4)
+    rasters = ByteLRU(cache_bytes * 5 // 8)  # the storage keeps cache_mb / 8 of decoded tiles
     renders = ByteLRU(cache_bytes // 4)
     map_meta: dict[str, MapRecord] = {}  # robot, frame, cell size never change for a map id
     render_slots = threading.BoundedSemaphore(max(1, os.cpu_count() or 1))
@@ -414,6 +414,7 @@ def create_app(
             counters.snapshot,
             registry.replica_totals,
             lambda: _gauges(registry),
+            lambda: _storage_counters(repo),
         )
     )
     app.add_middleware(MetricsMiddleware, metrics=http_metrics)
@@ -1020,6 +1021,11 @@ def _new_registry() -> Any:
     from prometheus_client import CollectorRegistry
 
     return CollectorRegistry(auto_describe=True)
+
+
+def _storage_counters(repo: MapRepository) -> dict[str, int]:
+    cache = getattr(repo, "tile_cache", None)  # a backend may have none
+    return {"tile_cache_hits": cache.hits, "tile_cache_misses": cache.misses} if cache is not None else {}
 
 
 def _gauges(registry: ReplicaRegistry) -> dict[str, float]:

@@ -32,6 +32,10 @@ REPLICA_COUNTERS = {
     "duplicates": "deltas already applied, dropped",
     "buffer_overflows": "deltas dropped from a replica's buffer while waiting for a snapshot",
 }
+STORAGE_COUNTERS = {
+    "tile_cache_hits": "stored tiles a load found decoded in memory",
+    "tile_cache_misses": "stored tiles a load read and decoded",
+}
 CONTENT_TYPE = CONTENT_TYPE_LATEST
 
 
@@ -43,10 +47,12 @@ class ArchiveCollector(Collector):
         counters: Callable[[], dict[str, int]],
         totals: Callable[[], dict[str, int]],
         gauges: Callable[[], dict[str, float]],
+        storage: Callable[[], dict[str, int]] = dict,
     ) -> None:
         self._counters = counters
         self._totals = totals
         self._gauges = gauges
+        self._storage = storage
 
     def collect(self) -> Iterator[Any]:
         counters = self._counters()
@@ -59,6 +65,10 @@ class ArchiveCollector(Collector):
         totals = self._totals()
         for name, text in REPLICA_COUNTERS.items():
             yield CounterMetricFamily(f"himm_archive_{name}", text, value=totals.get(name, 0))
+        storage = self._storage()
+        for name, text in STORAGE_COUNTERS.items():
+            if name in storage:
+                yield CounterMetricFamily(f"himm_archive_{name}", text, value=storage[name])
         for name, value in self._gauges().items():
             yield GaugeMetricFamily(f"himm_archive_{name}", name.replace("_", " "), value=value)
 

@@ -30,7 +30,8 @@ DATABASE_NAME = "archive.sqlite3"
 
 def open_repository(settings: ArchiveSettings) -> MapRepository:
     """The storage backend the settings name (only SQLite for now)."""
-    return SQLiteRepository(settings.data_dir / DATABASE_NAME)
+    # An eighth of the cache for decoded tiles, the rest for the API (see create_app).
+    return SQLiteRepository(settings.data_dir / DATABASE_NAME, tile_cache_mb=settings.cache_mb / 8)
 
 
 class ArchiveService:

@@ -40,7 +40,7 @@ class ArchiveSettings(HimmSettings):
         30.0, gt=0, le=86400, description="ask a quiet robot's mapper for its snapshot this often [s]"
     )
     cache_mb: int = Field(
-        256, ge=0, le=65536, description="memory for decoded versions and rendered files [MiB]"
+        256, ge=0, le=65536, description="memory for decoded versions and tiles and rendered files [MiB]"
     )
 
     @field_validator("api_token", mode="before")

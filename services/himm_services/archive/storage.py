@@ -23,6 +23,12 @@ fleet that outgrows one machine (PostgreSQL: the same tables, ``bytea`` blobs,
 :class:`SQLiteRepository` is the embedded default: one file, WAL journal,
 ``synchronous=FULL`` (a version is durable once :meth:`~MapRepository.write_version`
 returns), one write connection behind a lock and one read connection per thread.
+
+Tiles are stored once per content (a blob keyed by its hash), so the versions of a map
+share every tile that did not change between them. Loads keep the decoded tiles in a
+:class:`TileCache` keyed by that hash: reading a version mostly decodes only the tiles
+that changed since a version read before (the hash names the content, so a cached tile
+is never stale).
 """
 
 from __future__ import annotations
@@ -32,6 +38,7 @@ import sqlite3
 import threading
 import time
 import zlib
+from collections import OrderedDict
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -45,6 +52,39 @@ from himm.map_export import TILE, MapRaster, assemble_tiles, split_tiles
 
 SCHEMA_VERSION = 1
 _TILE_BYTES = TILE * TILE
+
+
+class TileCache:
+    """Thread-safe LRU of decoded tiles (``TILE * TILE`` bytes each), keyed by content hash."""
+
+    def __init__(self, max_tiles: int) -> None:
+        self.max_tiles = max_tiles
+        self._tiles: OrderedDict[bytes, bytes] = OrderedDict()
+        self._lock = threading.Lock()
+        self.hits = 0
+        self.misses = 0
+
+    def get(self, blob_hash: bytes) -> bytes | None:
+        with self._lock:
+            raw = self._tiles.get(blob_hash)
+            if raw is None:
+                self.misses += 1
+                return None
+            self._tiles.move_to_end(blob_hash)
+            self.hits += 1
+            return raw
+
+    def put(self, blob_hash: bytes, raw: bytes) -> None:
+        if self.max_tiles <= 0:
+            return
+        with self._lock:
+            self._tiles[blob_hash] = raw
+            self._tiles.move_to_end(blob_hash)
+            while len(self._tiles) > self.max_tiles:
+                self._tiles.popitem(last=False)
+
+    def __len__(self) -> int:
+        return len(self._tiles)
 
 
 class StorageError(RuntimeError):
@@ -280,10 +320,12 @@ class SQLiteRepository:
     Args:
         path: the database file (created with its directory if missing).
         busy_timeout_s: how long a statement waits for a lock held by another connection.
+        tile_cache_mb: memory for decoded tiles shared by all loads [MiB]; 0 turns it off.
     """
 
-    def __init__(self, path: Path | str, busy_timeout_s: float = 5.0) -> None:
+    def __init__(self, path: Path | str, busy_timeout_s: float = 5.0, tile_cache_mb: float = 32.0) -> None:
         self.path = Path(path)
+        self.tile_cache = TileCache(int(tile_cache_mb * 1024 * 1024) // _TILE_BYTES)
         self._busy_ms = int(busy_timeout_s * 1000)
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -535,25 +577,38 @@ class SQLiteRepository:
             if row is None:
                 return None
             tile_rows = conn.execute(
-                "SELECT t.tx, t.ty, b.data FROM tiles t JOIN blobs b ON b.hash = t.blob_hash "
-                "WHERE t.map_id = ? AND t.version = ?",
-                (map_id, version),
+                "SELECT tx, ty, blob_hash FROM tiles WHERE map_id = ? AND version = ?", (map_id, version)
             ).fetchall()
+            decoded = {h: raw for h in {bytes(r[2]) for r in tile_rows} if (raw := self.tile_cache.get(h))}
+            missing = list({bytes(r[2]) for r in tile_rows} - decoded.keys())
+            stored = []
+            for i in range(0, len(missing), 500):  # SQLite's default limit on bound parameters
+                chunk = missing[i : i + 500]
+                stored += conn.execute(
+                    f"SELECT hash, data FROM blobs WHERE hash IN ({','.join('?' * len(chunk))})", chunk
+                ).fetchall()
         record = _version_record(row[:13])
         cell_size = float(row[13])
         if len(tile_rows) != record.tiles:
             raise StorageError(
                 f"map {map_id} version {version}: {len(tile_rows)} tiles stored, {record.tiles} expected"
             )
-        tiles = []
-        try:
-            for tx, ty, data in tile_rows:
+        for blob_hash, data in stored:
+            blob_hash = bytes(blob_hash)
+            try:
                 raw = zlib.decompress(data)
-                if len(raw) != _TILE_BYTES:
-                    raise StorageError(f"map {map_id} version {version}: tile ({tx}, {ty}) is damaged")
-                tiles.append((int(tx), int(ty), raw))
-        except zlib.error as exc:
-            raise StorageError(f"map {map_id} version {version}: a tile is damaged ({exc})") from exc
+            except zlib.error as exc:
+                raise StorageError(f"map {map_id} version {version}: a tile is damaged ({exc})") from exc
+            if len(raw) != _TILE_BYTES or _tile_hash(raw) != blob_hash:
+                raise StorageError(f"map {map_id} version {version}: a tile is damaged")
+            decoded[blob_hash] = raw
+            self.tile_cache.put(blob_hash, raw)
+        tiles = []
+        for tx, ty, blob_hash in tile_rows:
+            raw = decoded.get(bytes(blob_hash))
+            if raw is None:
+                raise StorageError(f"map {map_id} version {version}: tile ({tx}, {ty}) is missing")
+            tiles.append((int(tx), int(ty), raw))
         if _digest(tiles) != record.digest:
             raise StorageError(f"map {map_id} version {version}: content does not match its digest")
         arrays = [(tx, ty, np.frombuffer(raw, dtype=np.uint8).reshape(TILE, TILE)) for tx, ty, raw in tiles]

@@ -9,7 +9,9 @@ each):
 
 * ``png_cold``: ``GET /maps/{id}/image.png?version=N``, each request a version not
   asked for before: storage read, tile decode, classification and PNG encoding (no
-  cache helps);
+  rendered-file or version cache helps). Like a robot's successive maps, each version
+  differs from the others by one new obstacle, so most of its tiles are already in the
+  storage's tile cache: the decode is of the tiles that changed;
 * ``png_cached``: the same picture again (the rendered bytes of an immutable version
   are kept in an LRU);
 * ``region``: ``GET /maps/{id}/cells?version=1&x0=..`` for a random 100 x 100-cell
@@ -18,7 +20,7 @@ each):
 
 Per scenario and client count: ``p50_ms``, ``p99_ms`` (of per-request latencies) and
 ``requests_per_s`` (requests over the wall time of the whole batch). Floors: the
-1000 x 1000 PNG p99 <= 100 ms (cold, 1 client; and cached, 8 clients); the region
+1000 x 1000 PNG p99 <= 100 ms (cold, 1 and 8 clients; cached, 8 clients); the region
 >= 500 requests/s with 8 clients. Client and server share the machine's cores.
 """
 
@@ -43,7 +45,12 @@ from himm.map_export import MapRaster, states_of
 MAP_ID = "bench-map"
 ROBOT_ID = "bench"
 SIZE = 1000
-FLOORS = {"png_cold_1_p99_ms": 100.0, "png_cached_8_p99_ms": 100.0, "region_8_requests_per_s": 500.0}
+FLOORS = {
+    "png_cold_1_p99_ms": 100.0,
+    "png_cold_8_p99_ms": 100.0,
+    "png_cached_8_p99_ms": 100.0,
+    "region_8_requests_per_s": 500.0,
+}
 
 
 def _free_port() -> int:
@@ -185,7 +192,7 @@ def _split(paths: list[str], clients: int) -> list[list[str]]:
     return [paths[i::clients] for i in range(clients)]
 
 
-def run(requests: int = 400, cold: int = 16, data_dir: Path | None = None) -> dict[str, Any]:
+def run(requests: int = 400, cold: int = 40, data_dir: Path | None = None) -> dict[str, Any]:
     """Measure and return the figures as a JSON-ready dict.
 
     Args:
@@ -237,11 +244,13 @@ def _run(url: str, requests: int, cold: int, seed_s: float) -> dict[str, Any]:
     }
     measured = {
         "png_cold_1_p99_ms": figures["png_cold"]["1"]["p99_ms"],
+        "png_cold_8_p99_ms": figures["png_cold"]["8"]["p99_ms"],
         "png_cached_8_p99_ms": figures["png_cached"]["8"]["p99_ms"],
         "region_8_requests_per_s": figures["region"]["8"]["requests_per_s"],
     }
     meets = (
         measured["png_cold_1_p99_ms"] <= FLOORS["png_cold_1_p99_ms"]
+        and measured["png_cold_8_p99_ms"] <= FLOORS["png_cold_8_p99_ms"]
         and measured["png_cached_8_p99_ms"] <= FLOORS["png_cached_8_p99_ms"]
         and measured["region_8_requests_per_s"] >= FLOORS["region_8_requests_per_s"]
     )
@@ -266,3 +275,44 @@ def _run(url: str, requests: int, cold: int, seed_s: float) -> dict[str, Any]:
             "note": "client threads and the server share the machine's cores",
         },
     }
+
+
+_SCENARIOS = {
+    "png_cold": "1000 x 1000 PNG, a version not asked for before",
+    "png_cached": "1000 x 1000 PNG, rendered before",
+    "region": "100 x 100-cell region (JSON)",
+    "not_modified": "304 revalidation (If-None-Match)",
+}
+
+
+def readme_section(result: dict[str, Any]) -> str:
+    """The README's archive-benchmark table for a result of :func:`run`."""
+    from himm_services.readme import markdown_table
+
+    floors = result["floors"]
+    floor_of = {
+        ("png_cold", "1"): f"p99 <= {floors['png_cold_1_p99_ms']:.0f} ms",
+        ("png_cold", "8"): f"p99 <= {floors['png_cold_8_p99_ms']:.0f} ms",
+        ("png_cached", "8"): f"p99 <= {floors['png_cached_8_p99_ms']:.0f} ms",
+        ("region", "8"): f">= {floors['region_8_requests_per_s']:.0f} requests/s",
+    }
+    rows = [
+        [
+            text,
+            clients,
+            result[scenario][clients]["p50_ms"],
+            result[scenario][clients]["p99_ms"],
+            f"{result[scenario][clients]['requests_per_s']:.0f}",
+            floor_of.get((scenario, clients), ""),
+        ]
+        for scenario, text in _SCENARIOS.items()
+        for clients in ("1", "8")
+    ]
+    w = result["workload"]
+    return (
+        markdown_table(["request", "clients", "p50 [ms]", "p99 [ms]", "requests/s", "floor"], rows)
+        + f"\nA {w['map_cells'][0]} x {w['map_cells'][1]}-cell map in SQLite behind uvicorn, httpx clients "
+        f"(threads, keep-alive) on the same {result['machine']['cpus']} CPUs; "
+        f"{w['cold_requests']} first renders and {w['requests']} other requests per row. "
+        f"Floors met: {result['meets_floors']}.\n"
+    )
