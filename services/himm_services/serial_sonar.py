@@ -48,7 +48,7 @@ def serve_serial(settings, runtime: Runtime) -> None:  # settings: SonarSettings
                 bus.counters.add("serial_bad_sensor")
                 pending.clear()
                 return
-            x, y, yaw = odom.at_many(t)
+            x, y, yaw = odom.at_many(t, settings.pose_extrapolation_s)
             ox, oy, th = ring.sensor_poses(x, y, yaw, sensors)
             seq += 1
             pub.put(

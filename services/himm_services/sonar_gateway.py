@@ -3,7 +3,8 @@
 Every 160 ms it publishes one :class:`SonarScan` per robot: for each reading the
 sensor index, range, firing instant and the sensor's map-frame pose at that instant,
 interpolated from the robot's odometry (what the robot believes; the mapper builds
-the map from it).
+the map from it). Firings after the newest odometry sample (odometry comes at 25 Hz)
+get its pose carried forward at its velocity, for at most ``pose_extrapolation_s``.
 
 Backends:
 
@@ -39,6 +40,9 @@ class SonarSettings(HimmSettings):
     course: str = Field("fig4", description="sim backend: course name, random:SEED or a YAML file")
     seed: int = Field(0, ge=0, description="sim backend: simulation seed")
     ring_radius_m: float = Field(0.40, ge=0, description="distance of the sensors from the body centre [m]")
+    pose_extrapolation_s: float = Field(
+        0.05, ge=0, le=0.5, description="carry the newest pose forward at its velocity for at most this [s]"
+    )
     serial_port: str = Field("", description="serial backend: device, e.g. /dev/ttyUSB0")
     serial_baud: int = Field(115200, gt=0, description="serial backend: baud rate")
 
@@ -54,6 +58,8 @@ class RobotSonar:
         self.course = course
         self.truth = PoseHistory(max_samples=256)
         self.odom = PoseHistory(max_samples=256)
+        # Poses arrive at 25 Hz, so the scan's last firings lie past the newest sample.
+        self.extrapolation = settings.pose_extrapolation_s
         self.sim_offset: float | None = None  # sim_time - wall_time [s]
         self.publisher: TypedPublisher[SonarScan] = bus.publisher(
             keys.sonar_scan_key(robot), SonarScan, Flow.SENSOR
@@ -78,13 +84,13 @@ class RobotSonar:
         if self.truth.span is None or self.odom.span is None or self.sim_offset is None:
             return None
         fire = start + self.offsets
-        tx, ty, tyaw = self.truth.at_many(fire)
+        tx, ty, tyaw = self.truth.at_many(fire, self.extrapolation)
         ox, oy, th = self.ring.sensor_poses(tx, ty, tyaw, self.order)
         moving = None
         if self.course.moving_objects:
             moving = self.course.moving_positions(fire + self.sim_offset)
         ranges = self.sim.sonar.measure(ox, oy, th, moving).range
-        bx, by, byaw = self.odom.at_many(fire)
+        bx, by, byaw = self.odom.at_many(fire, self.extrapolation)
         mx, my, mth = self.ring.sensor_poses(bx, by, byaw, self.order)
         self.seq += 1
         return SonarScan(

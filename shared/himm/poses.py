@@ -104,9 +104,32 @@ class PoseHistory:
         x, y, yaw = self.at_many(np.array([t]))
         return Pose(float(x[0]), float(y[0]), float(yaw[0]))
 
-    def at_many(self, t: npt.ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """Poses at many instants [s] as (x, y, yaw) arrays."""
+    def at_many(
+        self, t: npt.ArrayLike, max_extrapolation_s: float = 0.0
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Poses at many instants [s] as (x, y, yaw) arrays.
+
+        Instants after the newest sample are extrapolated at the velocity between the
+        two newest samples, for at most ``max_extrapolation_s`` [s] (then held): a pose
+        source sampled at 25 Hz is up to 40 ms behind the newest sonar firing, and
+        holding the last pose that long misplaces a 2 m reading by ~8 cm when the
+        robot turns at 120 deg/s. 0 (the default) holds the newest pose.
+        """
         if self._hi == self._lo:
             raise LookupError("no pose samples yet")
         data = self._data[self._lo : self._hi]
-        return interpolate_poses(t, data[:, 0], data[:, 1], data[:, 2], data[:, 3])
+        x, y, yaw = interpolate_poses(t, data[:, 0], data[:, 1], data[:, 2], data[:, 3])
+        if max_extrapolation_s <= 0.0 or len(data) < 2:
+            return x, y, yaw
+        (t0, x0, y0, yaw0), (t1, x1, y1, yaw1) = data[-2], data[-1]
+        tt = np.atleast_1d(np.asarray(t, dtype=np.float64))
+        ahead = np.clip(tt - t1, 0.0, max_extrapolation_s)
+        if t1 <= t0 or not ahead.any():
+            return x, y, yaw
+        dt = t1 - t0
+        later = ahead > 0.0
+        x = np.where(later, x1 + (x1 - x0) / dt * ahead, x)
+        y = np.where(later, y1 + (y1 - y0) / dt * ahead, y)
+        yaw_rate = float(wrap_angle(yaw1 - yaw0)) / dt
+        yaw = np.where(later, wrap_angle(yaw1 + yaw_rate * ahead), yaw)
+        return x, y, yaw

@@ -72,6 +72,39 @@ def test_pose_history_clamps_and_rejects_going_back_in_time() -> None:
 
 
 @settings(max_examples=200, deadline=None)
+@given(
+    st.floats(-0.78, 0.78),
+    st.floats(-math.pi, math.pi),
+    st.floats(-2.1, 2.1),  # yaw rate up to 120 deg/s
+    st.floats(0.0, 0.1),
+)
+def test_newer_instants_are_extrapolated_at_the_last_velocity_up_to_the_limit(
+    speed: float, yaw0: float, yaw_rate: float, ahead: float
+) -> None:
+    history = PoseHistory()
+    for k in range(5):  # 25 Hz samples of steady motion along x, turning in place
+        t = 0.04 * k
+        history.append(t, Pose(speed * t, 1.0, float(wrap_angle(yaw0 + yaw_rate * t))))
+    x, y, yaw = history.at_many([0.1, 0.16 + ahead], max_extrapolation_s=0.05)
+    used = min(ahead, 0.05)
+    assert x[0] == pytest.approx(0.1 * speed) and x[1] == pytest.approx(speed * (0.16 + used))
+    assert y[1] == pytest.approx(1.0) and -math.pi <= yaw[1] < math.pi
+    assert abs(float(wrap_angle(yaw[1] - (yaw0 + yaw_rate * (0.16 + used))))) < 1e-9
+    held_x, _, held_yaw = history.at_many([0.16 + ahead])  # the default holds the newest pose
+    assert held_x[0] == pytest.approx(0.16 * speed)
+    assert abs(float(wrap_angle(held_yaw[0] - (yaw0 + yaw_rate * 0.16)))) < 1e-9
+
+
+def test_one_sample_or_older_instants_are_never_extrapolated() -> None:
+    history = PoseHistory()
+    history.append(1.0, Pose(2.0, 3.0, 0.5))
+    assert history.at_many([1.03], max_extrapolation_s=0.05)[0][0] == 2.0
+    history.append(2.0, Pose(3.0, 3.0, 0.5))
+    x, _, _ = history.at_many([0.0, 1.5, 2.02], max_extrapolation_s=0.05)
+    assert x.tolist() == pytest.approx([2.0, 2.5, 3.02])
+
+
+@settings(max_examples=200, deadline=None)
 @given(st.floats(-1e4, 1e4), st.floats(-math.pi, math.pi), st.floats(-3.0, 3.0), st.floats(0, 1))
 def test_interpolated_yaw_lies_on_the_short_arc(x: float, yaw0: float, turn: float, f: float) -> None:
     yaw1 = float(wrap_angle(yaw0 + turn))
