@@ -120,3 +120,35 @@ def test_ring_parameters_are_validated() -> None:
         SonarRing(radius=-1.0)
     with pytest.raises(ValueError, match="sensor index"):
         SonarRing().sensor_poses(0, 0, 0, sensors=[24])
+
+
+def test_a_25_hz_pose_source_carried_forward_places_the_scans_late_firings_while_steering() -> None:
+    from himm.course_files import load_course
+    from himm.simulator import Simulation
+
+    sim = Simulation(load_course("cluttered"), seed=0)
+    times, poses = [], []
+    for k in range(1000):  # 20 s at full speed, steering back and forth at the drive's limit
+        sim.command(0.78, sim.course.start.yaw + 1.2 * math.sin(0.03 * k))
+        sim.advance(0.02)
+        times.append(sim.time)
+        poses.append(sim.true_pose)
+    t, p = np.array(times), np.array(poses)
+    ring = SonarRing()
+    offsets = ring.firing_offsets()[ring.firing_order()]
+    errors: dict[float, list[float]] = {0.0: [], 0.05: []}
+    for due in np.arange(1.0, 19.0, 0.16):  # a scan is published once its last sensor has fired
+        history = PoseHistory()
+        for i in range(0, len(t), 2):  # what a 25 Hz source has delivered by then
+            if t[i] <= due:
+                history.append(t[i], Pose(*p[i]))
+        fire = due - 0.16 + offsets
+        x, y, yaw = (np.interp(fire, t, c) for c in (p[:, 0], p[:, 1], np.unwrap(p[:, 2])))
+        for limit, errs in errors.items():
+            hx, hy, hyaw = history.at_many(fire, limit)
+            end = np.hypot(
+                hx + 2 * np.cos(hyaw) - x - 2 * np.cos(yaw), hy + 2 * np.sin(hyaw) - y - 2 * np.sin(yaw)
+            )
+            errs.extend(end.tolist())
+    held, carried = np.percentile(errors[0.0], 99), np.percentile(errors[0.05], 99)
+    assert held > 0.02 and carried < 0.005  # a 2 m reading's end: cm off when held, mm when carried
