@@ -24,8 +24,7 @@ import math
 import os
 import threading
 import time
-from collections import OrderedDict
-from collections.abc import Callable, Hashable
+from collections.abc import Callable
 from datetime import UTC, datetime
 from typing import Annotated, Any, Literal
 
@@ -41,6 +40,7 @@ from himm.grid import CellBounds
 from himm.map_export import MapRaster, region_cells
 from himm.messages import Goal, MessageError
 from himm_services.archive import images
+from himm_services.archive.cache import ByteLRU
 from himm_services.archive.metrics import (
     CONTENT_TYPE,
     ArchiveCollector,
@@ -235,49 +235,6 @@ def _iso_only(value: Any) -> Any:
 
 
 Instant = Annotated[datetime, BeforeValidator(_iso_only)]
-
-
-# ---------------------------------------------------------------------- caches
-
-
-class ByteLRU:
-    """A thread-safe LRU bounded by the total size of its values."""
-
-    def __init__(self, max_bytes: int) -> None:
-        self.max_bytes = max_bytes
-        self._items: OrderedDict[Hashable, tuple[Any, int]] = OrderedDict()
-        self._size = 0
-        self._lock = threading.Lock()
-        self.hits = 0
-        self.misses = 0
-
-    def get(self, key: Hashable) -> Any:
-        with self._lock:
-            item = self._items.get(key)
-            if item is None:
-                self.misses += 1
-                return None
-            self._items.move_to_end(key)
-            self.hits += 1
-            return item[0]
-
-    def put(self, key: Hashable, value: Any, size: int) -> None:
-        if size > self.max_bytes:
-            return
-        with self._lock:
-            old = self._items.pop(key, None)
-            if old is not None:
-                self._size -= old[1]
-            self._items[key] = (value, size)
-            self._size += size
-            while self._size > self.max_bytes and self._items:
-                _, (_, dropped) = self._items.popitem(last=False)
-                self._size -= dropped
-
-    def purge(self, predicate: Callable[[Hashable], bool]) -> None:
-        with self._lock:
-            for key in [k for k in self._items if predicate(k)]:
-                self._size -= self._items.pop(key)[1]
 
 
 # ---------------------------------------------------------------------- helpers

@@ -26,7 +26,7 @@ returns), one write connection behind a lock and one read connection per thread.
 
 Tiles are stored once per content (a blob keyed by its hash), so the versions of a map
 share every tile that did not change between them. Loads keep the decoded tiles in a
-:class:`TileCache` keyed by that hash: reading a version mostly decodes only the tiles
+:class:`ByteLRU` keyed by that hash: reading a version mostly decodes only the tiles
 that changed since a version read before (the hash names the content, so a cached tile
 is never stale).
 """
@@ -38,7 +38,6 @@ import sqlite3
 import threading
 import time
 import zlib
-from collections import OrderedDict
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -49,42 +48,10 @@ import numpy as np
 
 from himm.grid import CellBounds
 from himm.map_export import TILE, MapRaster, assemble_tiles, split_tiles
+from himm_services.archive.cache import ByteLRU
 
 SCHEMA_VERSION = 1
 _TILE_BYTES = TILE * TILE
-
-
-class TileCache:
-    """Thread-safe LRU of decoded tiles (``TILE * TILE`` bytes each), keyed by content hash."""
-
-    def __init__(self, max_tiles: int) -> None:
-        self.max_tiles = max_tiles
-        self._tiles: OrderedDict[bytes, bytes] = OrderedDict()
-        self._lock = threading.Lock()
-        self.hits = 0
-        self.misses = 0
-
-    def get(self, blob_hash: bytes) -> bytes | None:
-        with self._lock:
-            raw = self._tiles.get(blob_hash)
-            if raw is None:
-                self.misses += 1
-                return None
-            self._tiles.move_to_end(blob_hash)
-            self.hits += 1
-            return raw
-
-    def put(self, blob_hash: bytes, raw: bytes) -> None:
-        if self.max_tiles <= 0:
-            return
-        with self._lock:
-            self._tiles[blob_hash] = raw
-            self._tiles.move_to_end(blob_hash)
-            while len(self._tiles) > self.max_tiles:
-                self._tiles.popitem(last=False)
-
-    def __len__(self) -> int:
-        return len(self._tiles)
 
 
 class StorageError(RuntimeError):
@@ -325,7 +292,7 @@ class SQLiteRepository:
 
     def __init__(self, path: Path | str, busy_timeout_s: float = 5.0, tile_cache_mb: float = 32.0) -> None:
         self.path = Path(path)
-        self.tile_cache = TileCache(int(tile_cache_mb * 1024 * 1024) // _TILE_BYTES)
+        self.tile_cache = ByteLRU(int(tile_cache_mb * 1024 * 1024))
         self._busy_ms = int(busy_timeout_s * 1000)
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -602,7 +569,7 @@ class SQLiteRepository:
             if len(raw) != _TILE_BYTES or _tile_hash(raw) != blob_hash:
                 raise StorageError(f"map {map_id} version {version}: a tile is damaged")
             decoded[blob_hash] = raw
-            self.tile_cache.put(blob_hash, raw)
+            self.tile_cache.put(blob_hash, raw, len(raw))
         tiles = []
         for tx, ty, blob_hash in tile_rows:
             raw = decoded.get(bytes(blob_hash))
