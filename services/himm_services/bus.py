@@ -199,16 +199,17 @@ class Bus:
         return self.session
 
     def publisher(self, key: str, cls: type[M], flow: Flow, topic: str | None = None) -> TypedPublisher[M]:
+        pub = self.payload_publisher(key, cls, flow)
+        return TypedPublisher(pub, cls, self.counters, topic or cls.SCHEMA.removeprefix("himm."))
+
+    def payload_publisher(self, key: str, cls: type[Message], flow: Flow) -> zenoh.Publisher:
+        """A publisher of already-encoded ``cls`` payloads (bytes) on ``key``, e.g. to replay them."""
         priority, express, congestion = _QOS[flow]
         pub = self._session().declare_publisher(
-            key,
-            encoding=_encoding(cls),
-            priority=priority,
-            express=express,
-            congestion_control=congestion,
+            key, encoding=_encoding(cls), priority=priority, express=express, congestion_control=congestion
         )
         self._entities.append(pub)
-        return TypedPublisher(pub, cls, self.counters, topic or cls.SCHEMA.removeprefix("himm."))
+        return pub
 
     def subscribe(self, key: str, topic: str, inbox: Inbox[Inbound]) -> None:
         """Hand every sample on ``key`` to ``inbox`` tagged ``topic``."""

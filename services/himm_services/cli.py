@@ -238,17 +238,88 @@ def _health(args: argparse.Namespace) -> int:
 
 def _monitor(args: argparse.Namespace) -> int:
     from himm_services.monitor import run
+
+    settings = _bus_settings("monitor", args.connect)
+    return 2 if settings is None else run(settings, args.robot, args.frames)
+
+
+def _bus_settings(command: str, connect: str | None):  # -> HimmSettings | None
     from himm_services.settings import HimmSettings, SettingsError, load_settings
 
     try:
-        settings = load_settings(
-            HimmSettings,
-            **({"zenoh_mode": "client", "zenoh_connect": [args.connect]} if args.connect else {}),
+        return load_settings(
+            HimmSettings, **({"zenoh_mode": "client", "zenoh_connect": [connect]} if connect else {})
         )
     except SettingsError as exc:
-        sys.stderr.write(f"himm monitor: bad setting: {exc}\n")
+        sys.stderr.write(f"himm {command}: bad setting: {exc}\n")
+        return None
+
+
+def _record(args: argparse.Namespace) -> int:
+    import signal
+    import threading
+
+    from himm_services.bus import Bus
+    from himm_services.recorder import record, summary_json
+
+    settings = _bus_settings("record", args.connect)
+    if settings is None:
         return 2
-    return run(settings, args.robot, args.frames)
+    stop = threading.Event()
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, lambda *_: stop.set())
+    try:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        with Bus(settings, "recorder") as bus:
+            summary = record(bus, args.out, args.robot, args.duration, stop.is_set)
+    except OSError as exc:
+        sys.stderr.write(f"himm record: cannot write {args.out}: {exc}\n")
+        return 2
+    sys.stdout.write(summary_json(summary, file=str(args.out)) + "\n")
+    return 0
+
+
+def _replay(args: argparse.Namespace) -> int:
+    from himm.keys import robot_from_key
+    from himm_services.bus import Bus
+    from himm_services.recorder import RecordingError, read_recording, replay, summary_json
+
+    settings = _bus_settings("replay", args.connect)
+    if settings is None:
+        return 2
+    try:
+        with args.recording.open("rb") as stream:
+            samples = read_recording(stream, args.topics)
+        if args.robot:
+            samples = [s for s in samples if robot_from_key(s.key) == args.robot]
+        with Bus(settings, "replay") as bus:
+            summary = replay(bus, samples, args.speed)
+    except (OSError, RecordingError) as exc:
+        sys.stderr.write(f"himm replay: {exc}\n")
+        return 2
+    except KeyboardInterrupt:
+        return 130
+    sys.stdout.write(summary_json(summary, file=str(args.recording)) + "\n")
+    return 0
+
+
+def _topic_list(text: str) -> list[str]:
+    from himm_services.recorder import RECORDED_TOPICS
+
+    topics = [t.strip() for t in text.split(",") if t.strip()]
+    bad = [t for t in topics if t not in RECORDED_TOPICS]
+    if not topics or bad:
+        raise argparse.ArgumentTypeError(f"expected topics from {', '.join(RECORDED_TOPICS)}; got {text!r}")
+    return topics
+
+
+def _robot_or_all(text: str) -> str:
+    from himm.keys import validate_robot_id
+
+    try:
+        return validate_robot_id(text, allow_wildcard=True)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def _up(args: argparse.Namespace) -> int:
@@ -436,6 +507,28 @@ def build_parser() -> argparse.ArgumentParser:
         help="print this many frames and exit, without clearing the screen",
     )
     monitor.set_defaults(handler=_monitor)
+
+    from himm_services.recorder import DEFAULT_REPLAY_TOPICS
+
+    connect_help = "router endpoint, e.g. tcp/10.0.0.5:7447 (default: the HIMM_ZENOH_* settings)"
+    rec = commands.add_parser("record", help="record the bus (one robot or all) to an MCAP file")
+    rec.add_argument("out", type=Path, help="the MCAP file to write, e.g. run.mcap")
+    rec.add_argument("--robot", type=_robot_or_all, default="*", help="robot id, or * for all (default)")
+    rec.add_argument("--duration", type=_positive_float, default=None, help="seconds (default: until Ctrl-C)")
+    rec.add_argument("--connect", default=None, help=connect_help)
+    rec.set_defaults(handler=_record)
+    rep = commands.add_parser("replay", help="publish an MCAP recording on the bus again, paced as recorded")
+    rep.add_argument("recording", type=Path, help="an MCAP file written by himm record")
+    rep.add_argument("--speed", type=_positive_float, default=1.0, help="times real time (default 1)")
+    rep.add_argument(
+        "--topics",
+        type=_topic_list,
+        default=list(DEFAULT_REPLAY_TOPICS),
+        help=f"comma-separated topics (default {','.join(DEFAULT_REPLAY_TOPICS)})",
+    )
+    rep.add_argument("--robot", default=None, help="only this robot's samples (default: all)")
+    rep.add_argument("--connect", default=None, help=connect_help)
+    rep.set_defaults(handler=_replay)
 
     up = commands.add_parser("up", help="run the whole stack as local processes until Ctrl-C")
     up.add_argument("--course", default="fig4", help="simulated course (default fig4)")

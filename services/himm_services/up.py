@@ -57,6 +57,8 @@ class Supervisor:
         self.echo = echo
         self.restart = restart
         self.log_dir = log_dir
+        if log_dir is not None:
+            log_dir.mkdir(parents=True, exist_ok=True)  # or every service's log pump dies at start
         self._lock = threading.Lock()
         self.events: list[str] = []
         base = {k: v for k, v in os.environ.items() if not k.startswith("HIMM_")}

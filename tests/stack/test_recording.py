@@ -1,0 +1,74 @@
+"""Record a live run of the real stack, replay it into a fresh mapper, get the same map back."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from stack_support import CORE_SERVICES, stack_config
+
+from himm import codec, keys
+from himm.certainty import HimmParams
+from himm.grid import HistogramGrid
+from himm.messages import GridSnapshot, SonarScan
+from himm_services.bus import Bus
+from himm_services.recorder import DEFAULT_REPLAY_TOPICS, read_recording, record, replay
+from himm_services.settings import HimmSettings
+from himm_services.up import Supervisor
+
+pytestmark = pytest.mark.slow
+
+
+def client(endpoint: str) -> HimmSettings:
+    return HimmSettings(zenoh_mode="client", zenoh_connect=[endpoint])
+
+
+def snapshot(bus: Bus) -> GridSnapshot | None:
+    return next(bus.get(keys.grid_snapshot_key("r1"), GridSnapshot, timeout=1.0), None)
+
+
+def sorted_cells(cells: np.ndarray, values: np.ndarray) -> list[tuple[int, int, int]]:
+    return sorted((int(x), int(y), int(v)) for (x, y), v in zip(cells, values, strict=True))
+
+
+def test_a_recorded_run_replays_into_a_fresh_mapper_and_rebuilds_its_map(tmp_path: Path) -> None:
+    run = stack_config(tmp_path / "run", course="fig4")
+    supervisor = Supervisor(run, services=CORE_SERVICES, log_dir=tmp_path)
+    supervisor.start()
+    path = tmp_path / "fig4.mcap"
+    try:
+        with Bus(client(run.zenoh_endpoint), "recorder") as bus:
+            summary = record(bus, path, "r1", duration_s=6.0)
+    finally:
+        supervisor.stop()
+    assert summary.messages["sonar_scan"] >= 20 and summary.messages["odometry"] >= 100
+    assert summary.messages["grid_delta"] >= 20 and summary.messages["drive_cmd"] >= 20
+
+    with path.open("rb") as stream:
+        samples = read_recording(stream, DEFAULT_REPLAY_TOPICS)
+    scans = [codec.decode(s.payload, SonarScan) for s in samples if s.topic == "sonar_scan"]
+    expected = HistogramGrid(HimmParams())  # the map the recorded scans imply, by the same core
+    for scan in scans:
+        expected.apply(scan.x_m, scan.y_m, scan.theta_rad, scan.range_m)
+
+    fresh = stack_config(tmp_path / "fresh", course="fig4")
+    supervisor = Supervisor(fresh, services=("router", "mapper"), log_dir=tmp_path / "fresh")
+    supervisor.start()
+    try:
+        with Bus(client(fresh.zenoh_endpoint), "replay") as bus:
+            deadline = time.monotonic() + 30
+            while snapshot(bus) is None and time.monotonic() < deadline:
+                time.sleep(0.2)
+            replayed = replay(bus, samples, speed=3.0)
+            assert replayed.messages["sonar_scan"] == len(scans)
+            deadline = time.monotonic() + 10
+            while (snap := snapshot(bus)) is None or snap.seq < len(scans):
+                assert time.monotonic() < deadline, f"the mapper applied {snap and snap.seq} of {len(scans)}"
+                time.sleep(0.1)
+    finally:
+        supervisor.stop()
+    assert snap.seq == len(scans)
+    assert sorted_cells(snap.cells, snap.values) == sorted_cells(*expected.known_cells())
+    assert len(snap.values) > 500  # a real map, not two empty ones
