@@ -14,7 +14,7 @@ import logging
 import threading
 import time
 from collections import deque
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from enum import Enum
@@ -282,7 +282,7 @@ def reply(query: zenoh.Query, key: str, message: Message) -> None:
         query.drop()
 
 
-def reply_many(query: zenoh.Query, answers: list[tuple[str, Message]]) -> None:
+def reply_many(query: zenoh.Query, answers: Sequence[tuple[str, Message]]) -> None:
     """Answer a query with one reply per (key, message), then finish it."""
     try:
         for key, message in answers:

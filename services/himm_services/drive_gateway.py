@@ -170,17 +170,17 @@ def serve(settings: DriveSettings, runtime: Runtime) -> None:
                 if next_tick < now:  # fell behind (a stall): re-anchor rather than burst
                     next_tick = now + period
             if runtime.status_due(settings.status_period_s):
-                for robot, publish in status.items():
+                for robot, publish_status in status.items():
                     c = drives[robot].sim.collision
-                    publish(
+                    publish_status(
                         "degraded" if c else "ok",
                         f"collided with {c.what} at t={c.t:.2f}s" if c else "driving",
                     )
             # Commands take effect at the next step (they are stamped on the simulation
             # clock), so waking before it would only burn CPU the reaction path needs.
             time.sleep(max(0.0, next_tick - time.monotonic()))
-        for publish in status.values():
-            publish("stopping", "")
+        for publish_status in status.values():
+            publish_status("stopping", "")
         time.sleep(0.05)
 
 

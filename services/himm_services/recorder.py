@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
+import zenoh
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 
@@ -158,11 +159,11 @@ def record(
                 inbound = inbox.take(timeout=min(0.1, max(0.0, deadline - time.monotonic())))
                 if inbound is None:
                     continue
-                topic = sink.write(inbound.key, inbound.payload, inbound.received_ns + wall_offset)
-                if topic is None:
+                written = sink.write(inbound.key, inbound.payload, inbound.received_ns + wall_offset)
+                if written is None:
                     summary.skipped["not_a_himm_key"] += 1
                     continue
-                summary.messages[topic] += 1
+                summary.messages[written] += 1
                 summary.bytes += len(inbound.payload)
         finally:
             sink.finish()
@@ -213,7 +214,7 @@ def replay(
     if not speed > 0:
         raise RecordingError(f"speed must be > 0, got {speed}")
     summary = Summary()
-    publishers = {}
+    publishers: dict[str, zenoh.Publisher] = {}
     started = clock()
     first = samples[0].log_time_ns if samples else 0
     for sample in samples:

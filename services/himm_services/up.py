@@ -10,6 +10,7 @@ has not exited after a grace period.
 from __future__ import annotations
 
 import collections
+import io
 import os
 import signal
 import subprocess
@@ -220,9 +221,14 @@ def up(config: StackConfig, duration: float | None = None) -> int:
 
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
-    sys.stdout.reconfigure(line_buffering=True)  # type: ignore[attr-defined]
+    if isinstance(sys.stdout, io.TextIOWrapper):
+        sys.stdout.reconfigure(line_buffering=True)
     Path(config.data_dir).mkdir(parents=True, exist_ok=True)
-    supervisor = Supervisor(config, echo=lambda line: sys.stdout.write(line + "\n"))
+
+    def echo(line: str) -> None:
+        sys.stdout.write(line + "\n")
+
+    supervisor = Supervisor(config, echo=echo)
     supervisor.start()
     supervisor.note(
         f"stack up: {config.robots} robot(s) on {config.course}; zenoh at {config.zenoh_endpoint}"

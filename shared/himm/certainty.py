@@ -77,4 +77,4 @@ class HimmParams:
         """A copy with some fields changed (validated like the original)."""
         fields = {name: getattr(self, name) for name in self.__dataclass_fields__}
         fields.update(changes)
-        return HimmParams(**fields)  # type: ignore[arg-type]
+        return HimmParams(**fields)

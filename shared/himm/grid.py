@@ -248,8 +248,8 @@ class HistogramGrid:
         if not has_any.any():
             return None
         slots = np.nonzero(has_any)[0]
-        rows = occupied[slots].any(axis=2)  # (k, TILE) over ly
-        cols = occupied[slots].any(axis=1)  # (k, TILE) over lx
+        rows = np.any(occupied[slots], axis=2)  # (k, TILE) over ly
+        cols = np.any(occupied[slots], axis=1)  # (k, TILE) over lx
         base = self._tile_xy[slots] << kernels.TILE_SHIFT
         ly_lo = rows.argmax(axis=1)
         ly_hi = kernels.TILE - 1 - rows[:, ::-1].argmax(axis=1)

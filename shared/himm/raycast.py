@@ -79,7 +79,9 @@ def cast(
     ux, uy = np.cos(th), np.sin(th)
     best = np.full(ox_a.shape, np.inf)
     if segments is not None and np.size(segments):
-        best = np.minimum(best, ray_segment_distances(ox_a, oy_a, ux, uy, segments).min(axis=1))
+        seg = np.asarray(segments, dtype=np.float64)
+        best = np.minimum(best, ray_segment_distances(ox_a, oy_a, ux, uy, seg).min(axis=1))
     if circles is not None and np.size(circles):
-        best = np.minimum(best, ray_circle_distances(ox_a, oy_a, ux, uy, circles).min(axis=1))
+        circ = np.asarray(circles, dtype=np.float64)
+        best = np.minimum(best, ray_circle_distances(ox_a, oy_a, ux, uy, circ).min(axis=1))
     return best

@@ -144,7 +144,8 @@ def polar_histogram(
     sector = np.floor(np.mod(np.arctan2(dy, dx), 2.0 * math.pi) / params.sector_width).astype(np.int64)
     sector = np.minimum(sector, params.sectors - 1)
     occupied = (cv > 0) & (d <= horizon)
-    return np.bincount(sector[occupied], weights=magnitude[occupied], minlength=params.sectors)
+    histogram = np.bincount(sector[occupied], weights=magnitude[occupied], minlength=params.sectors)
+    return histogram.astype(np.float64)
 
 
 def smooth(h: FloatArray, l: int) -> FloatArray:  # noqa: E741 - the paper's name

@@ -331,6 +331,8 @@ def test_errors_are_json_with_a_reason(http: httpx.Client) -> None:
         "/maps/m1/image.png?version=99999999999999999999999": 422,
         "/maps?limit=0": 422,
         "/maps?since=yesterday": 422,
+        "/maps?offset=true&offset=0": 422,  # one value per parameter, not the last of several
+        "/maps/m1/image.png?version=1&version=2": 422,
         "/robots/..": 404,
         "/no/such/endpoint": 404,
     }
@@ -340,6 +342,7 @@ def test_errors_are_json_with_a_reason(http: httpx.Client) -> None:
         body = r.json()
         assert body["error"]["status"] == status and body["error"]["reason"], url
     assert "x0" in http.get("/maps/m1/cells?x0=nan").json()["error"]["reason"]
+    assert "'offset' is given more than once" in http.get("/maps?offset=1&offset=2").json()["error"]["reason"]
     assert "HIMM_MAX_REGION_CELLS" in http.get("/maps/m1/cells?x0=-9e8&x1=9e8").json()["error"]["reason"]
 
 

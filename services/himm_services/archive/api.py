@@ -72,6 +72,16 @@ class ApiError(StarletteHTTPException):
         super().__init__(status_code=status, detail=reason, headers=headers)
 
 
+def _single_valued_query(request: Request) -> None:
+    """Every query parameter of this API takes one value: ``?offset=1&offset=2`` is a 422,
+    not a silent choice of the last one (which would also hide an invalid first one)."""
+    seen: set[str] = set()
+    for name, _ in request.query_params.multi_items():
+        if name in seen:
+            raise ApiError(422, f"query parameter '{name}' is given more than once; it takes one value")
+        seen.add(name)
+
+
 # ---------------------------------------------------------------------- models
 
 
@@ -364,6 +374,7 @@ def create_app(
         'Errors are JSON `{"error": {"status", "reason"}}`.',
         lifespan=lifespan,
         redirect_slashes=False,  # "/maps/" is not "/maps": path tricks get a 404, not a redirect
+        dependencies=[Depends(_single_valued_query)],
     )
     http_metrics = HttpMetrics(_new_registry())
     http_metrics.registry.register(
@@ -941,8 +952,9 @@ def create_app(
             raise ApiError(404, f"no map {map_id}")
         with meta_lock:
             map_meta.pop(map_id, None)
-        rasters.purge(lambda k: k[0] == map_id)
-        renders.purge(lambda k: k[1] == map_id)
+        # keys: (map_id, version) and (kind, map_id, version, ...)
+        rasters.purge(lambda k: isinstance(k, tuple) and k[0] == map_id)
+        renders.purge(lambda k: isinstance(k, tuple) and k[1] == map_id)
         log.info("map %s deleted over HTTP", map_id)
         return Response(status_code=204)
 

@@ -390,7 +390,7 @@ class SQLiteRepository:
         now = now_ns if now_ns is not None else time.time_ns()
         raster = new.raster
         tiles = [(tx, ty, tile.tobytes()) for tx, ty, tile in split_tiles(raster)]
-        blobs = {}
+        blobs: dict[bytes, bytes] = {}
         placed = []
         for tx, ty, raw in tiles:
             key = _tile_hash(raw)

@@ -343,12 +343,8 @@ def pole_job(job: tuple[int, MapsSettings]) -> dict[str, Any]:
             mapper.apply(*motion.readings(lo, int(i) + 1))
             lo = int(i) + 1
             centres = (mapper.permanent_cells().astype(np.float64) + 0.5) * mapper.cell_size
-            d = (
-                np.hypot(centres[:, 0] - pole.center[0], centres[:, 1] - pole.center[1])
-                if len(centres)
-                else []
-            )
-            if len(d) and float(np.min(d)) <= near:
+            d = np.hypot(centres[:, 0] - pole.center[0], centres[:, 1] - pole.center[1])
+            if d.size and float(d.min()) <= near:
                 first[name] = k + 1
                 break
     out["first_permanent"] = first
