@@ -13,7 +13,7 @@ from himm import codec, keys
 from himm.certainty import HimmParams
 from himm.grid import HistogramGrid
 from himm.messages import GridSnapshot, SonarScan
-from himm_services.bus import Bus
+from himm_services.bus import Bus, Inbound, Inbox
 from himm_services.recorder import DEFAULT_REPLAY_TOPICS, read_recording, record, replay
 from himm_services.settings import HimmSettings
 from himm_services.up import Supervisor
@@ -40,6 +40,10 @@ def test_a_recorded_run_replays_into_a_fresh_mapper_and_rebuilds_its_map(tmp_pat
     path = tmp_path / "fig4.mcap"
     try:
         with Bus(client(run.zenoh_endpoint), "recorder") as bus:
+            # Start once the robot drives (cold numba caches make a first start slow).
+            commands: Inbox[Inbound] = Inbox()
+            bus.subscribe(keys.drive_cmd_key("r1"), "drive_cmd", commands)
+            assert commands.take(timeout=90) is not None, "the stack never commanded the robot"
             summary = record(bus, path, "r1", duration_s=6.0)
     finally:
         supervisor.stop()
