@@ -1,4 +1,4 @@
-"""The whole stack as real processes on free ports: drive fig4, crash services, feed it garbage."""
+"""The whole stack as real processes on free ports: drive fig4, crash services or the router, send garbage."""
 
 from __future__ import annotations
 
@@ -134,6 +134,27 @@ def test_killing_the_planner_stops_the_robot_within_300ms_then_it_resyncs_and_mo
     assert probe.wait_for(lambda: moving(probe), 30, supervisor), supervisor.events
     assert supervisor.children["planner"].restarts == 1
     assert probe.wait_for(lambda: probe.counter("planner", "resyncs") >= 1, 10, supervisor)
+
+
+def test_killing_the_router_stops_the_robot_and_every_session_reconnects(stack) -> None:
+    supervisor, probe = stack
+    assert probe.wait_for(lambda: moving(probe), 30, supervisor)
+    time.sleep(1.0)
+    trips_before = probe.counter("drive-gateway", "watchdog_trips")
+    supervisor.kill("router", signal.SIGKILL)
+    assert probe.wait_for(lambda: supervisor.children["router"].restarts == 1, 15, supervisor)
+    # Without the bus the drive hears no commands: its watchdog stopped the robot...
+    assert probe.wait_for(
+        lambda: probe.counter("drive-gateway", "watchdog_trips") > trips_before, 20, supervisor
+    )
+    # ...and once the router is back, every service's session (and the probe's) reconnects
+    # by itself: commands flow, the robot drives on, no service had to be restarted.
+    commands = len(probe.commands)
+    assert probe.wait_for(lambda: len(probe.commands) > commands + 10, 20, supervisor)
+    assert probe.wait_for(lambda: moving(probe), 30, supervisor)
+    assert [c.restarts for n, c in supervisor.children.items() if n != "router"] == [0] * (
+        len(supervisor.children) - 1
+    )
 
 
 def health(endpoint: str, service: str) -> int:
