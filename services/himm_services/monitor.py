@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import math
 import sys
-import threading
 import time
 from collections import deque
 
@@ -22,15 +21,14 @@ from himm.grid import HistogramGrid
 from himm.messages import (
     DriveCommand,
     GridDelta,
-    GridSnapshot,
     Odometry,
     PolarHistogram,
     ServiceStatus,
     SonarScan,
 )
 from himm.poses import Pose
-from himm.replica import GridReplica
 from himm_services.bus import Bus, Inbound, Inbox
+from himm_services.follow import GridFollower
 from himm_services.settings import HimmSettings
 
 
@@ -79,7 +77,8 @@ class Monitor:
     def __init__(self, bus: Bus, robot: str) -> None:
         self.bus = bus
         self.robot = robot
-        self.replica = GridReplica(robot)
+        self.follower = GridFollower(bus)
+        self.replica = self.follower.replica(robot)
         self.inbox: Inbox[Inbound] = Inbox(maxlen=100_000)
         self.pose: Pose | None = None
         self.speed = 0.0
@@ -87,8 +86,6 @@ class Monitor:
         self.command: DriveCommand | None = None
         self.statuses: dict[str, ServiceStatus] = {}
         self.arrivals: dict[str, deque[float]] = {t: deque(maxlen=2000) for t in TOPICS}
-        self._asked = 0.0
-        self._snapshots: Inbox[GridSnapshot] = Inbox(maxlen=4)
         for topic, key in (
             ("sonar_scan", keys.sonar_scan_key(robot)),
             ("odometry", keys.odom_key(robot)),
@@ -105,11 +102,7 @@ class Monitor:
             if inbound.topic in self.arrivals:
                 self.arrivals[inbound.topic].append(now)
             self._handle(inbound)
-        while (snapshot := self._snapshots.take(timeout=0)) is not None:
-            self.replica.on_snapshot(snapshot)
-        if self.replica.needs_snapshot and now - self._asked > 1.0:
-            self._asked = now
-            threading.Thread(target=self._snapshot, daemon=True).start()
+        self.follower.poll()
 
     def _handle(self, inbound: Inbound) -> None:
         cls = {
@@ -124,7 +117,8 @@ class Monitor:
         if msg is None:
             return
         if isinstance(msg, GridDelta):
-            self.replica.on_delta(msg)
+            if msg.robot_id == self.robot:
+                self.follower.on_delta(msg)
         elif isinstance(msg, Odometry):
             self.pose, self.speed = Pose(msg.x_m, msg.y_m, msg.yaw_rad), msg.speed_mps
         elif isinstance(msg, PolarHistogram):
@@ -133,13 +127,6 @@ class Monitor:
             self.command = msg
         elif isinstance(msg, ServiceStatus) and msg.robot_id in (self.robot, "*"):
             self.statuses[msg.service] = msg
-
-    def _snapshot(self) -> None:
-        try:
-            for snap in self.bus.get(keys.grid_snapshot_key(self.robot), GridSnapshot, timeout=1.0):
-                self._snapshots.offer(snap)
-        except Exception:  # noqa: BLE001 - no mapper yet; retried
-            pass
 
     def rate(self, topic: str, window: float = 2.0) -> float:
         now = time.monotonic()
