@@ -303,6 +303,39 @@ def _replay(args: argparse.Namespace) -> int:
     return 0
 
 
+def _foxglove(args: argparse.Namespace) -> int:
+    import signal
+    import threading
+    import time
+
+    from himm_services.bus import Bus
+    from himm_services.foxglove_bridge import serve
+
+    settings = _bus_settings("foxglove", args.connect)
+    if settings is None:
+        return 2
+    stop = threading.Event()
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, lambda *_: stop.set())
+    deadline = time.monotonic() + args.duration if args.duration else float("inf")
+
+    def should_stop() -> bool:
+        return stop.is_set() or time.monotonic() > deadline
+
+    def announce(line: str) -> None:
+        sys.stderr.write(line + "\n")
+        sys.stderr.flush()
+
+    try:
+        with Bus(settings, "foxglove") as bus:
+            counters = serve(bus, args.robot, args.host, args.port, args.mcap, should_stop, announce)
+    except (OSError, RuntimeError) as exc:  # the port is taken, the file cannot be written
+        sys.stderr.write(f"himm foxglove: {exc}\n")
+        return 2
+    sys.stdout.write(json.dumps({"counters": counters}) + "\n")
+    return 0
+
+
 def _topic_list(text: str) -> list[str]:
     from himm_services.recorder import RECORDED_TOPICS
 
@@ -529,6 +562,17 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--robot", default=None, help="only this robot's samples (default: all)")
     rep.add_argument("--connect", default=None, help=connect_help)
     rep.set_defaults(handler=_replay)
+
+    fox = commands.add_parser("foxglove", help="the live bus in Foxglove: map, pose, sonar echoes, VFH")
+    fox.add_argument("--robot", type=_robot_or_all, default="*", help="robot id, or * for all (default)")
+    fox.add_argument(
+        "--host", default="127.0.0.1", help="WebSocket address (default 127.0.0.1; 0.0.0.0: all)"
+    )
+    fox.add_argument("--port", type=int, default=8765, help="WebSocket port (default 8765; 0: any free one)")
+    fox.add_argument("--mcap", default=None, help="also write what is sent to this MCAP file")
+    fox.add_argument("--duration", type=_positive_float, default=None, help="seconds (default: until Ctrl-C)")
+    fox.add_argument("--connect", default=None, help=connect_help)
+    fox.set_defaults(handler=_foxglove)
 
     up = commands.add_parser("up", help="run the whole stack as local processes until Ctrl-C")
     up.add_argument("--course", default="fig4", help="simulated course (default fig4)")
