@@ -105,5 +105,16 @@ services:
       <<: *alive
       test: ["CMD", "himm", "health", "sonar-gateway"]
 
+  foxglove:
+    # Optional (docker compose --profile viz up): the bus in Foxglove, ws://HOST:8765.
+    <<: *himm-service
+    profiles: ["viz"]
+    command: ["himm", "foxglove", "--host", "0.0.0.0", "--port", "8765"]
+    environment:
+      HIMM_ZENOH_MODE: client
+      HIMM_ZENOH_CONNECT: tcp/zenohd:7447
+    ports:
+      - "8765:8765"
+
 volumes:
   archive-data:

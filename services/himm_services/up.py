@@ -236,7 +236,9 @@ def up(config: StackConfig, duration: float | None = None) -> int:
     supervisor.note(
         f"REST API: http://{config.http_host}:{config.http_port}/docs (maps: /maps, robots: /robots)"
     )
-    supervisor.note("monitor: himm monitor --robot r1; stop: Ctrl-C")
+    connect = f"--connect {config.zenoh_endpoint}"
+    supervisor.note(f"watch: himm monitor --robot r1 {connect}; Foxglove: himm foxglove {connect}")
+    supervisor.note("stop: Ctrl-C")
     deadline = None if duration is None else time.monotonic() + duration
     try:
         while not stop.is_set() and (deadline is None or time.monotonic() < deadline):

@@ -39,8 +39,23 @@ def resolve(value: object) -> str:
 
 
 def test_compose_has_the_router_and_every_service() -> None:
-    assert set(COMPOSE["services"]) == {"zenohd", *HIMM_SERVICES}
+    default = {name for name, service in COMPOSE["services"].items() if "profiles" not in service}
+    assert default == {"zenohd", *HIMM_SERVICES}
     assert set(START_ORDER) == set(SERVICE_MODULES)
+
+
+def test_the_optional_foxglove_bridge_is_a_valid_command_on_the_router() -> None:
+    from himm_services.cli import build_parser
+
+    service = COMPOSE["services"]["foxglove"]
+    assert service["profiles"] == ["viz"] and service["command"][0] == "himm"
+    args = build_parser().parse_args(service["command"][1:])
+    assert args.handler.__name__ == "_foxglove" and args.host == "0.0.0.0"
+    assert f"{args.port}:{args.port}" in service["ports"]
+    assert service["environment"]["HIMM_ZENOH_CONNECT"] == "tcp/zenohd:7447"
+    from himm_services.settings import HimmSettings
+
+    assert set(service["environment"]) <= set(environment_names(HimmSettings))
 
 
 def test_the_router_image_is_pinned_to_the_zenoh_version_in_use() -> None:
