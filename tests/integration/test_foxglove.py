@@ -66,14 +66,19 @@ def test_echoes_sit_at_the_end_of_their_axes() -> None:
 
 
 def publish_everything(mapper: BusMapper, source: Bus) -> None:
-    time.sleep(0.4)  # subscriptions reach the mapper's session
-    for name, key in (
-        ("himm.odometry_v1", f"himm/{ROBOT}/odom"),
-        ("himm.sonar_scan_v1", f"himm/{ROBOT}/sonar/scan"),
-        ("himm.vfh_histogram_v1", f"himm/{ROBOT}/vfh/histogram"),
-        ("himm.drive_cmd_v1", f"himm/{ROBOT}/drive/cmd"),
-    ):
-        source.session.declare_publisher(key).put(golden(name))
+    publishers = {
+        name: source.session.declare_publisher(key)
+        for name, key in (
+            ("himm.odometry_v1", f"himm/{ROBOT}/odom"),
+            ("himm.sonar_scan_v1", f"himm/{ROBOT}/sonar/scan"),
+            ("himm.vfh_histogram_v1", f"himm/{ROBOT}/vfh/histogram"),
+            ("himm.drive_cmd_v1", f"himm/{ROBOT}/drive/cmd"),
+        )
+    }
+    assert wait(lambda: all(p.matching_status.matching for p in publishers.values()))  # the bridge listens
+    for name, publisher in publishers.items():
+        publisher.put(golden(name))
+        publisher.undeclare()
     for _ in range(5):
         mapper.step()
         time.sleep(0.05)

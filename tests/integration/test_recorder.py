@@ -77,10 +77,11 @@ def record_traffic(source: Bus, recorder: Bus, path: Path, robot: str = "*") -> 
         target=lambda: result.update(summary=record(recorder, path, robot, 20.0, done.is_set))
     )
     thread.start()
-    time.sleep(0.4)  # the recorder's subscriptions reach the router
-    publishers = {}
+    publishers = {key: source.session.declare_publisher(key) for key, _ in TRAFFIC}
+    recorded = [p for key, p in publishers.items() if robot in ("*", key.split("/")[1])]
+    assert wait_for(lambda: all(p.matching_status.matching for p in recorded), 10)  # subscriptions known
     for key, vector in TRAFFIC:
-        publishers.setdefault(key, source.session.declare_publisher(key)).put(payload(vector))
+        publishers[key].put(payload(vector))
         time.sleep(0.01)
     time.sleep(0.3)
     done.set()
@@ -133,7 +134,9 @@ def test_a_replay_publishes_the_recording_again_with_its_pacing(buses, tmp_path:
     assert all(s.topic != "status" for s in samples) and len(samples) == len(TRAFFIC) - 1
     inbox: Inbox[Inbound] = Inbox()
     listener.subscribe("himm/**", "any", inbox)
-    time.sleep(0.4)
+    probe = recorder.session.declare_publisher("himm/r9/odom")
+    assert wait_for(lambda: probe.matching_status.matching, 10)  # the listener is known to the router
+    probe.undeclare()
     summary = replay(recorder, samples, speed=4.0)
     span = (samples[-1].log_time_ns - samples[0].log_time_ns) / 1e9
     assert summary.seconds >= span / 4.0 * 0.95  # paced: never faster than asked
