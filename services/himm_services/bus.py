@@ -99,6 +99,10 @@ class Inbound:
     received_ns: int
 
 
+class BusError(RuntimeError):
+    """The zenoh session cannot be opened (no router or peer at the endpoints, a bad config)."""
+
+
 class Counters:
     """Thread-safe named counters, published in the service status."""
 
@@ -174,7 +178,15 @@ class Bus:
         self._last_malformed_log = 0.0
 
     def __enter__(self) -> Bus:
-        self.session = zenoh.open(zenoh_config(self.settings))
+        try:
+            self.session = zenoh.open(zenoh_config(self.settings))
+        except zenoh.ZError as exc:
+            s = self.settings
+            where = ", ".join(s.zenoh_connect) or "no endpoint (HIMM_ZENOH_CONNECT)"
+            reason = str(exc).split(" at /")[0]  # zenoh appends the Rust source location
+            raise BusError(
+                f"cannot open a zenoh session ({s.zenoh_mode} mode, connect {where}): {reason}"
+            ) from exc
         return self
 
     def __exit__(self, *exc: object) -> None:

@@ -649,7 +649,13 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     handler: Callable[[argparse.Namespace], int] = args.handler
-    return handler(args)
+    from himm_services.bus import BusError
+
+    try:
+        return handler(args)
+    except BusError as exc:
+        sys.stderr.write(f"himm {args.command}: {exc}\n")
+        return 2
 
 
 if __name__ == "__main__":

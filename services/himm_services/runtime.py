@@ -81,6 +81,12 @@ def run_service(name: str, settings_cls: type[S], body: Callable[[S, Runtime], N
     # reaction path (they were the tail of the scan -> command latency).
     gc.collect()
     gc.freeze()
-    body(settings, runtime)
+    from himm_services.bus import BusError
+
+    try:
+        body(settings, runtime)
+    except BusError as exc:  # e.g. the router is not up yet: exit, the supervisor restarts us
+        runtime.log.error("%s", exc)
+        return 1
     runtime.log.info("stopped")
     return 0

@@ -81,3 +81,45 @@ def test_update_readme_with_a_bad_path_says_so_and_exits_2(tmp_path) -> None:
         str(tmp_path / "plain.md"),
     )
     assert done.returncode == 2 and "himm:bench-mapper" in done.stderr
+
+
+@pytest.mark.parametrize(
+    "command",
+    [
+        ["monitor", "--frames", "1"],
+        ["record", "out.mcap", "--duration", "1"],
+        ["foxglove", "--duration", "1"],
+    ],
+)
+def test_an_unreachable_router_is_a_message_not_a_traceback(command: list[str], tmp_path) -> None:
+    from conftest import free_port
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"  # nothing listens there
+    done = subprocess.run(
+        [sys.executable, "-m", "himm_services.cli", *command, "--connect", endpoint],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=tmp_path,
+    )
+    assert done.returncode == 2, done.stderr
+    assert f"himm {command[0]}: cannot open a zenoh session (client mode, connect {endpoint})" in done.stderr
+    assert "Traceback" not in done.stderr
+
+
+def test_a_service_without_its_router_exits_with_a_log_line(tmp_path) -> None:
+    import os
+
+    from conftest import free_port
+
+    env = {k: v for k, v in os.environ.items() if not k.startswith("HIMM_")}
+    env |= {"HIMM_ZENOH_MODE": "client", "HIMM_ZENOH_CONNECT": f"tcp/127.0.0.1:{free_port()}"}
+    done = subprocess.run(
+        [sys.executable, "-m", "himm_services.cli", "service", "mapper"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=env,
+    )
+    assert done.returncode == 1 and "cannot open a zenoh session" in done.stderr
+    assert "Traceback" not in done.stderr
