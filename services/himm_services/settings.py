@@ -20,6 +20,8 @@ import yaml
 from pydantic import Field, ValidationError, field_validator
 from pydantic_settings import BaseSettings, NoDecode, PydanticBaseSettingsSource, SettingsConfigDict
 
+from himm import keys
+
 CONFIG_FILE_VARIABLE = "HIMM_CONFIG_FILE"
 
 CommaList = Annotated[list[str], NoDecode]
@@ -94,6 +96,17 @@ class HimmSettings(BaseSettings):
     def _split_commas(cls, value: Any) -> Any:
         if isinstance(value, str):
             return [part.strip() for part in value.split(",") if part.strip()]
+        return value
+
+    @field_validator("robots")
+    @classmethod
+    def _robot_ids(cls, value: list[str]) -> list[str]:
+        if not value:
+            raise ValueError("at least one robot id")
+        for robot in value:
+            keys.validate_robot_id(robot)  # ValueError naming the bad id
+        if len(set(value)) != len(value):
+            raise ValueError("a robot id is listed twice")
         return value
 
     @classmethod

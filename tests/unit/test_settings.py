@@ -33,6 +33,9 @@ def test_environment_values_and_comma_lists(monkeypatch: pytest.MonkeyPatch) -> 
         ("HIMM_ZENOH_MODE", "bogus", "HIMM_ZENOH_MODE"),
         ("HIMM_STATUS_PERIOD_S", "-1", "HIMM_STATUS_PERIOD_S"),
         ("HIMM_ZENOH_MULTICAST", "maybe", "HIMM_ZENOH_MULTICAST"),
+        ("HIMM_ROBOTS", "r1,a/b", "HIMM_ROBOTS: .*invalid robot id 'a/b'"),
+        ("HIMM_ROBOTS", "r1,r1", "HIMM_ROBOTS: .*listed twice"),
+        ("HIMM_ROBOTS", " , ", "HIMM_ROBOTS: .*at least one robot id"),
     ],
 )
 def test_a_bad_value_names_the_variable(
