@@ -197,6 +197,29 @@ def _background() -> None:
     os.nice(5)
 
 
+def busy_ports(config: StackConfig) -> list[str]:
+    """The stack's listening addresses that something else already holds.
+
+    A second stack on a taken zenoh port would not fail: its router dies, and its
+    services join the first stack's bus, two simulators driving one robot id.
+    """
+    import socket
+
+    host, _, port = config.zenoh_endpoint.removeprefix("tcp/").rpartition(":")
+    busy = []
+    for what, address in (
+        ("zenoh", (host.strip("[]"), int(port))),
+        ("REST", (config.http_host, config.http_port)),
+    ):
+        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as servers do: TIME_WAIT is free
+            try:
+                s.bind(address)
+            except OSError:
+                busy.append(f"{what} port {address[1]} on {address[0]}")
+    return busy
+
+
 def wait_for_endpoint(endpoint: str, timeout: float = 15.0) -> bool:
     """Wait until a ``tcp/host:port`` endpoint accepts connections."""
     import socket
@@ -219,6 +242,13 @@ def up(config: StackConfig, duration: float | None = None) -> int:
     def on_signal(signum: int, _frame: object) -> None:
         stop.set()
 
+    busy = busy_ports(config)
+    if busy:
+        sys.stderr.write(
+            f"himm up: {' and '.join(busy)} in use (another stack, or zenohd?); "
+            "choose others with --zenoh-port / --http-port\n"
+        )
+        return 2
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
     if isinstance(sys.stdout, io.TextIOWrapper):
