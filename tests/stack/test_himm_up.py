@@ -1,4 +1,4 @@
-"""`himm up` as a user runs it: the stack comes up, a second one on the same ports is refused, Ctrl-C stops it."""
+"""`himm up` as a user runs it: it comes up, a second stack on its ports is refused, Ctrl-C stops it."""
 
 from __future__ import annotations
 
