@@ -10,7 +10,7 @@ import time
 
 import zenoh
 
-from himm_services.bus import zenoh_config
+from himm_services.bus import BusError, zenoh_config
 from himm_services.runtime import Runtime, run_service
 from himm_services.settings import HimmSettings
 
@@ -20,7 +20,12 @@ def serve(settings: HimmSettings, runtime: Runtime) -> None:
         runtime.log.warning("HIMM_ZENOH_MODE is %s; a router runs in router mode", settings.zenoh_mode)
     conf = zenoh_config(settings)
     conf.insert_json5("mode", '"router"')
-    with zenoh.open(conf):
+    try:
+        session = zenoh.open(conf)
+    except zenoh.ZError as exc:
+        where = ", ".join(settings.zenoh_listen) or "the default endpoint"
+        raise BusError(f"cannot route on {where}: {str(exc).split(' at /')[0]}") from exc
+    with session:
         runtime.log.info("routing on %s", ", ".join(settings.zenoh_listen) or "the default endpoint")
         while not runtime.stopping.is_set():
             time.sleep(0.1)
