@@ -1,7 +1,8 @@
 """``himm record`` and ``himm replay``: the bus to an MCAP file and back.
 
-``record`` subscribes to the himm topics of one robot or all (``himm/{robot}/...``) and
-writes every sample as it arrived to an `MCAP <https://mcap.dev>`_ file: one channel
+``record`` subscribes to the himm topics of one robot or all (``himm/{robot}/...``),
+asks each mapper for its grid snapshot (so the recorded deltas continue a known map),
+and writes every sample as it arrived to an `MCAP <https://mcap.dev>`_ file: one channel
 per zenoh key (the channel's topic is the key), message encoding ``msgpack``, the
 payload bytes untouched (malformed ones too: a recording is evidence), ``log_time``
 the arrival on the recorder's wall clock [ns since the epoch]. Each channel names
@@ -18,6 +19,7 @@ deltas, histograms and status only when named.
 from __future__ import annotations
 
 import json
+import threading
 import time
 from collections import Counter
 from collections.abc import Callable, Iterable
@@ -45,6 +47,10 @@ TOPIC_FLOWS = {
     "status": Flow.STATUS,
 }
 RECORDED_TOPICS = tuple(TOPIC_FLOWS)
+#: Besides the topics, a recording holds each mapper's snapshot at its start, so that
+#: snapshot + the recorded deltas give the map at any instant of the recording.
+SNAPSHOT_TOPIC = "grid_snapshot"
+READABLE_TOPICS = (*RECORDED_TOPICS, SNAPSHOT_TOPIC)
 #: What replay publishes unless told otherwise: the sensor data a mapper rebuilds the
 #: map from. Drive commands and goals only when asked for: replayed onto a live bus
 #: they would move a robot; status only when asked: it would vouch for services
@@ -148,6 +154,7 @@ def record(
     inbox: Inbox[Inbound] = Inbox(maxlen=100_000)
     for key, topic in zip(topic_keys(robot), RECORDED_TOPICS, strict=True):
         bus.subscribe(key, topic, inbox)
+    threading.Thread(target=_ask_snapshots, args=(bus, robot, inbox), daemon=True).start()
     wall_offset = time.time_ns() - time.monotonic_ns()  # arrivals are stamped on the monotonic clock
     summary = Summary()
     started = time.monotonic()
@@ -173,6 +180,26 @@ def record(
     return summary
 
 
+def _ask_snapshots(bus: Bus, robot: str, inbox: Inbox[Inbound]) -> None:
+    """Hand the mappers' snapshots (raw, as answered) to the recording's inbox."""
+    session = bus.session
+    if session is None:
+        return
+    try:
+        for reply in session.get(keys.grid_snapshot_key(robot), timeout=2.0):
+            if reply.ok is not None:
+                inbox.offer(
+                    Inbound(
+                        SNAPSHOT_TOPIC,
+                        str(reply.ok.key_expr),
+                        reply.ok.payload.to_bytes(),
+                        time.monotonic_ns(),
+                    )
+                )
+    except Exception:  # noqa: BLE001 - the session may be closing; the recording goes on without
+        bus.counters.add("snapshot_query_errors")
+
+
 @dataclass(frozen=True)
 class RecordedSample:
     key: str
@@ -184,9 +211,9 @@ class RecordedSample:
 def read_recording(stream: IO[bytes], topics: Iterable[str] = RECORDED_TOPICS) -> list[RecordedSample]:
     """The samples of ``topics`` in a himm MCAP recording, in log-time order."""
     wanted = set(topics)
-    unknown = wanted - set(RECORDED_TOPICS)
+    unknown = wanted - set(READABLE_TOPICS)
     if unknown:
-        raise RecordingError(f"unknown topics {sorted(unknown)}; choose from {list(RECORDED_TOPICS)}")
+        raise RecordingError(f"unknown topics {sorted(unknown)}; choose from {list(READABLE_TOPICS)}")
     samples = []
     try:
         reader = make_reader(stream)
@@ -213,6 +240,8 @@ def replay(
     """Publish ``samples`` on their keys, paced as recorded, ``speed`` times as fast."""
     if not speed > 0:
         raise RecordingError(f"speed must be > 0, got {speed}")
+    if any(s.topic not in TOPIC_FLOWS for s in samples):
+        raise RecordingError("snapshots are answers to queries, not publications: they are not replayed")
     summary = Summary()
     publishers: dict[str, zenoh.Publisher] = {}
     started = clock()

@@ -197,6 +197,9 @@ def test_replay_keeps_the_recorded_intervals_scaled_by_the_speed() -> None:
     assert summary.messages == {"odometry": 2, "sonar_scan": 1} and summary.bytes == 3
     with pytest.raises(RecordingError, match="speed"):
         replay(bus, samples, speed=0.0)
+    snapshot = RecordedSample("himm/r1/grid/snapshot", "grid_snapshot", b"s", 1_300_000_000)
+    with pytest.raises(RecordingError, match="not replayed"):
+        replay(bus, [*samples, snapshot])
 
 
 def test_a_damaged_file_or_an_unknown_topic_is_a_clear_error() -> None:

@@ -12,7 +12,8 @@ from stack_support import CORE_SERVICES, stack_config
 from himm import codec, keys
 from himm.certainty import HimmParams
 from himm.grid import HistogramGrid
-from himm.messages import GridSnapshot, SonarScan
+from himm.messages import GridDelta, GridSnapshot, SonarScan
+from himm.replica import GridReplica
 from himm_services.bus import Bus, Inbound, Inbox
 from himm_services.recorder import DEFAULT_REPLAY_TOPICS, read_recording, record, replay
 from himm_services.settings import HimmSettings
@@ -51,6 +52,20 @@ def test_a_recorded_run_replays_into_a_fresh_mapper_and_rebuilds_its_map(tmp_pat
     # 6 s hold ~37 scans and 150 odometry messages; a loaded CI machine delivers fewer.
     assert summary.messages["sonar_scan"] >= 10 and summary.messages["odometry"] >= 50
     assert summary.messages["grid_delta"] >= 10 and summary.messages["drive_cmd"] >= 10
+
+    # The recording holds the mapper's snapshot at its start: with the recorded deltas it
+    # is the map at any instant, no gap in between.
+    assert summary.messages["grid_snapshot"] == 1
+    with path.open("rb") as stream:
+        map_samples = read_recording(stream, ["grid_snapshot", "grid_delta"])
+    replica = GridReplica("r1")
+    deltas = [codec.decode(s.payload, GridDelta) for s in map_samples if s.topic == "grid_delta"]
+    for sample in map_samples:
+        if sample.topic == "grid_snapshot":
+            replica.on_snapshot(codec.decode(sample.payload, GridSnapshot))
+        else:
+            replica.on_delta(codec.decode(sample.payload, GridDelta))
+    assert not replica.needs_snapshot and replica.counters.gaps == 0 and replica.seq == deltas[-1].seq
 
     with path.open("rb") as stream:
         samples = read_recording(stream, DEFAULT_REPLAY_TOPICS)
