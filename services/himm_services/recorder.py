@@ -161,17 +161,23 @@ def record(
     deadline = started + duration_s if duration_s is not None else float("inf")
     with path.open("wb") as stream:
         sink = McapSink(stream, time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()))
+
+        def write(inbound: Inbound) -> None:
+            written = sink.write(inbound.key, inbound.payload, inbound.received_ns + wall_offset)
+            if written is None:
+                summary.skipped["not_a_himm_key"] += 1
+                return
+            summary.messages[written] += 1
+            summary.bytes += len(inbound.payload)
+
         try:
             while time.monotonic() < deadline and not should_stop():
                 inbound = inbox.take(timeout=min(0.1, max(0.0, deadline - time.monotonic())))
-                if inbound is None:
-                    continue
-                written = sink.write(inbound.key, inbound.payload, inbound.received_ns + wall_offset)
-                if written is None:
-                    summary.skipped["not_a_himm_key"] += 1
-                    continue
-                summary.messages[written] += 1
-                summary.bytes += len(inbound.payload)
+                if inbound is not None:
+                    write(inbound)
+            stopped_ns = time.monotonic_ns()
+            while (inbound := inbox.take(timeout=0)) is not None and inbound.received_ns <= stopped_ns:
+                write(inbound)  # what had arrived when the recording stopped
         finally:
             sink.finish()
     if inbox.dropped:
