@@ -8,7 +8,8 @@ All in the ``map`` frame (REP-103: x forward/east, y left/north, z up), per robo
 * ``/R/map`` foxglove.Grid: the histogram grid over its known bounds, fields ``cv``
   (0..15) and ``known`` (0/1), one byte each, row 0 the lowest y; rebuilt from the
   mapper's deltas by a replica (snapshot at start or after a gap) and sent at most
-  ``map_hz`` times a second while it changes;
+  ``map_hz`` times a second while it changes, and every 2 s while it does not (for
+  clients that connect later);
 * ``/R/pose`` foxglove.PoseInFrame and ``/tf`` foxglove.FrameTransform
   ``map -> R/base_link``: the odometry pose, so a 3D panel can follow the robot;
 * ``/R/sonar`` foxglove.PointCloud: each scan's echoes (range < 2.00 m) at the end of
@@ -195,6 +196,7 @@ class Bridge:
         context: the Foxglove context whose sinks (a WebSocket server, an MCAP file) get the messages.
         robot: one robot id, or ``"*"`` for every robot seen.
         map_hz: the most map messages a second per robot.
+        map_refresh_s: an unchanged map is sent again after this long [s].
     """
 
     TOPICS = {
@@ -205,10 +207,18 @@ class Bridge:
         "drive_cmd": DriveCommand,
     }
 
-    def __init__(self, bus: Bus, context: foxglove.Context, robot: str = "*", map_hz: float = 2.0) -> None:
+    def __init__(
+        self,
+        bus: Bus,
+        context: foxglove.Context,
+        robot: str = "*",
+        map_hz: float = 2.0,
+        map_refresh_s: float = 2.0,
+    ) -> None:
         self.bus = bus
         self.context = context
         self.map_period = 1.0 / map_hz
+        self.map_refresh_s = map_refresh_s
         self.follower = GridFollower(bus)
         self.inbox: Inbox[Inbound] = Inbox(maxlen=100_000)
         self.robots: dict[str, _RobotChannels] = {}
@@ -232,7 +242,10 @@ class Bridge:
         now = time.monotonic()
         for robot, ch in self.robots.items():
             grid = self.follower.replica(robot).grid
-            if ch.map_dirty and grid is not None and now - ch.map_sent >= self.map_period:
+            # Unchanged maps go out again now and then: Foxglove keeps no latched
+            # messages, and a client that connects later must see the map too.
+            due = ch.map_dirty or now - ch.map_sent >= self.map_refresh_s
+            if due and grid is not None and now - ch.map_sent >= self.map_period:
                 message = grid_message(grid, ch.map_stamp_ns or time.time_ns())
                 if message is not None:
                     ch.map.log(message)

@@ -125,7 +125,10 @@ def test_a_foxglove_client_sees_every_channel_and_gets_its_messages(zenoh_port: 
                     json.dumps(
                         {
                             "op": "subscribe",
-                            "subscriptions": [{"id": 7, "channelId": advertised[f"/{ROBOT}/cmd"]["id"]}],
+                            "subscriptions": [
+                                {"id": 7, "channelId": advertised[f"/{ROBOT}/cmd"]["id"]},
+                                {"id": 8, "channelId": advertised[f"/{ROBOT}/map"]["id"]},
+                            ],
                         }
                     )
                 )
@@ -136,6 +139,8 @@ def test_a_foxglove_client_sees_every_channel_and_gets_its_messages(zenoh_port: 
                 golden_cmd = json.loads((GOLDEN / "himm.drive_cmd_v1.json").read_text())
                 assert command["speed_mps"] == pytest.approx(golden_cmd["speed_mps"])
                 assert command["heading_rad"] == pytest.approx(golden_cmd["heading_rad"])
+                # The map no longer changes, yet a client that came late gets it (re-sent every 2 s).
+                assert len(next_message(ws, 8)) > 0
             stop.set()
             thread.join(10)
     finally:
