@@ -289,7 +289,7 @@ def _replay(args: argparse.Namespace) -> int:
         return 2
     try:
         with args.recording.open("rb") as stream:
-            samples = read_recording(stream, args.topics)
+            samples = read_recording(stream, args.topics, on_damage=_warn_replay)
         if args.robot:
             samples = [s for s in samples if robot_from_key(s.key) == args.robot]
         with Bus(settings, "replay") as bus:
@@ -334,6 +334,10 @@ def _foxglove(args: argparse.Namespace) -> int:
         return 2
     sys.stdout.write(json.dumps({"counters": counters}) + "\n")
     return 0
+
+
+def _warn_replay(why: str) -> None:
+    sys.stderr.write(f"himm replay: warning: {why}\n")
 
 
 def _topic_list(text: str) -> list[str]:

@@ -29,12 +29,15 @@ from typing import IO, Any
 
 import zenoh
 from mcap.reader import make_reader
+from mcap.records import Channel, Message
+from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
 from himm import codec, keys
 from himm_services.bus import Bus, Flow, Inbound, Inbox
 
 MESSAGE_ENCODING = "msgpack"
+CHUNK_BYTES = 256 * 1024
 #: The flow each topic travels in (the publishers' QoS in the services).
 TOPIC_FLOWS = {
     "sonar_scan": Flow.SENSOR,
@@ -95,7 +98,8 @@ class McapSink:
     """Writes samples to an MCAP stream, one channel per key (declared on first use)."""
 
     def __init__(self, stream: IO[bytes], started: str) -> None:
-        self._writer = Writer(stream, compression=CompressionType.ZSTD)
+        # Small chunks: a recorder killed mid-run loses at most the chunk it was filling.
+        self._writer = Writer(stream, chunk_size=CHUNK_BYTES, compression=CompressionType.ZSTD)
         self._writer.start(profile="", library="himm")
         self._writer.add_metadata("himm", {"recorded_at": started, "encoding": codec.ENCODING})
         self._schemas: dict[str, int] = {}
@@ -214,25 +218,54 @@ class RecordedSample:
     log_time_ns: int
 
 
-def read_recording(stream: IO[bytes], topics: Iterable[str] = RECORDED_TOPICS) -> list[RecordedSample]:
-    """The samples of ``topics`` in a himm MCAP recording, in log-time order."""
+def read_recording(
+    stream: IO[bytes],
+    topics: Iterable[str] = RECORDED_TOPICS,
+    on_damage: Callable[[str], None] | None = None,
+) -> list[RecordedSample]:
+    """The samples of ``topics`` in a himm MCAP recording, in log-time order.
+
+    A file cut short (the recorder killed, the disk full, the robot's power lost) has no
+    summary at its end: its records are then read from the start up to the damage, and
+    ``on_damage`` is told why. RecordingError if nothing in it can be read.
+    """
     wanted = set(topics)
     unknown = wanted - set(READABLE_TOPICS)
     if unknown:
         raise RecordingError(f"unknown topics {sorted(unknown)}; choose from {list(READABLE_TOPICS)}")
-    samples = []
+
+    def keep(channel: Channel, message: Message, samples: list[RecordedSample]) -> None:
+        topic = channel.metadata.get("himm_topic", "")
+        if channel.message_encoding == MESSAGE_ENCODING and topic in wanted:
+            samples.append(RecordedSample(channel.topic, topic, bytes(message.data), message.log_time))
+
+    samples: list[RecordedSample] = []
+    start = stream.tell()
     try:
-        reader = make_reader(stream)
-        for _, channel, message in reader.iter_messages(log_time_order=True):
-            if channel.message_encoding != MESSAGE_ENCODING:
-                continue
-            topic = channel.metadata.get("himm_topic", "")
-            if topic in wanted:
-                samples.append(RecordedSample(channel.topic, topic, bytes(message.data), message.log_time))
-    except RecordingError:
-        raise
+        for _, channel, message in make_reader(stream).iter_messages(log_time_order=True):
+            keep(channel, message, samples)
+        return samples
     except Exception as exc:  # the mcap library raises several types for a damaged file
-        raise RecordingError(f"not a readable MCAP recording: {exc}") from exc
+        damage = exc
+    samples = []
+    stream.seek(start)
+    channels: dict[int, Channel] = {}
+    records = 0
+    reason = f"has no summary at its end ({type(damage).__name__})"
+    try:
+        for record in StreamReader(stream).records:
+            records += 1
+            if isinstance(record, Channel):
+                channels[record.id] = record
+            elif isinstance(record, Message) and record.channel_id in channels:
+                keep(channels[record.channel_id], record, samples)
+    except Exception as exc:  # noqa: BLE001 - the damage itself: keep what came before it
+        if records == 0:
+            raise RecordingError(f"not a readable MCAP recording: {damage}") from exc
+        reason = f"is cut short or damaged ({type(exc).__name__})"
+    if on_damage is not None:
+        on_damage(f"the recording {reason}: read the {len(samples)} samples before the damage")
+    samples.sort(key=lambda s: s.log_time_ns)
     return samples
 
 

@@ -134,8 +134,10 @@ def test_a_replay_publishes_the_recording_again_with_its_pacing(buses, tmp_path:
     assert all(s.topic != "status" for s in samples) and len(samples) == len(TRAFFIC) - 1
     inbox: Inbox[Inbound] = Inbox()
     listener.subscribe("himm/**", "any", inbox)
-    probe = recorder.session.declare_publisher("himm/r9/odom")
-    assert wait_for(lambda: probe.matching_status.matching, 10)  # the listener is known to the router
+    # A key only the listener's himm/** covers, from a session with no subscriptions of its own
+    # (the recorder's would match at once): matching means the router knows the listener.
+    probe = source.session.declare_publisher("himm/r9/probe")
+    assert wait_for(lambda: probe.matching_status.matching, 10)
     probe.undeclare()
     summary = replay(recorder, samples, speed=4.0)
     span = (samples[-1].log_time_ns - samples[0].log_time_ns) / 1e9
@@ -232,3 +234,23 @@ def test_the_commands_as_a_user_runs_them(buses, tmp_path: Path, zenoh_port: int
     assert done.returncode == 2 and "expected topics from" in done.stderr
     done = run_cli("record", str(out), "--robot", "no/slash")
     assert done.returncode == 2 and "invalid robot id" in done.stderr
+
+
+def test_a_recording_cut_short_gives_back_what_came_before_the_cut(tmp_path: Path) -> None:
+    from himm_services.recorder import McapSink
+
+    path = tmp_path / "cut.mcap"
+    with path.open("wb") as stream:
+        sink = McapSink(stream, "2026-12-13T00:00:00Z")
+        for k in range(3000):  # about 1 MB: several chunks
+            sink.write("himm/r1/odom", payload("himm.odometry_v1") + bytes(300), 1_000_000 * (k + 1))
+        sink.finish()
+    data = path.read_bytes()
+    whole = read_recording(io.BytesIO(data))
+    assert len(whole) == 3000
+    reasons: list[str] = []
+    cut = read_recording(io.BytesIO(data[: len(data) * 6 // 10]), on_damage=reasons.append)
+    assert 0 < len(cut) < 3000 and [s.log_time_ns for s in cut] == [s.log_time_ns for s in whole[: len(cut)]]
+    assert len(reasons) == 1 and f"read the {len(cut)} samples before the damage" in reasons[0]
+    with pytest.raises(RecordingError, match="not a readable MCAP"):
+        read_recording(io.BytesIO(data[:5]))
