@@ -38,6 +38,7 @@ from himm_services.bus import Bus, Flow, Inbound, Inbox
 
 MESSAGE_ENCODING = "msgpack"
 CHUNK_BYTES = 256 * 1024
+FLUSH_S = 1.0  # the recorder closes its chunk at least this often [s]
 #: The flow each topic travels in (the publishers' QoS in the services).
 TOPIC_FLOWS = {
     "sonar_scan": Flow.SENSOR,
@@ -98,7 +99,8 @@ class McapSink:
     """Writes samples to an MCAP stream, one channel per key (declared on first use)."""
 
     def __init__(self, stream: IO[bytes], started: str) -> None:
-        # Small chunks: a recorder killed mid-run loses at most the chunk it was filling.
+        # Small chunks, closed every FLUSH_S: a recorder killed mid-run loses only the
+        # chunk it was filling.
         self._writer = Writer(stream, chunk_size=CHUNK_BYTES, compression=CompressionType.ZSTD)
         self._writer.start(profile="", library="himm")
         self._writer.add_metadata("himm", {"recorded_at": started, "encoding": codec.ENCODING})
@@ -143,6 +145,10 @@ class McapSink:
         )
         return keys.parse_key(key).topic
 
+    def flush(self) -> None:
+        """Close the chunk in progress and hand everything to the file."""
+        self._writer.flush()
+
     def finish(self) -> None:
         self._writer.finish()
 
@@ -175,10 +181,14 @@ def record(
             summary.bytes += len(inbound.payload)
 
         try:
+            flushed = time.monotonic()
             while time.monotonic() < deadline and not should_stop():
                 inbound = inbox.take(timeout=min(0.1, max(0.0, deadline - time.monotonic())))
                 if inbound is not None:
                     write(inbound)
+                if time.monotonic() - flushed >= FLUSH_S:  # a kill then loses one second at most
+                    sink.flush()
+                    flushed = time.monotonic()
             stopped_ns = time.monotonic_ns()
             while (inbound := inbox.take(timeout=0)) is not None and inbound.received_ns <= stopped_ns:
                 write(inbound)  # what had arrived when the recording stopped

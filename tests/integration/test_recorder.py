@@ -254,3 +254,41 @@ def test_a_recording_cut_short_gives_back_what_came_before_the_cut(tmp_path: Pat
     assert len(reasons) == 1 and f"read the {len(cut)} samples before the damage" in reasons[0]
     with pytest.raises(RecordingError, match="not a readable MCAP"):
         read_recording(io.BytesIO(data[:5]))
+
+
+def test_a_recorder_killed_mid_run_leaves_all_but_its_last_second(
+    buses, tmp_path: Path, zenoh_port: int
+) -> None:
+    import os
+    import signal
+
+    source, _, _ = buses
+    path = tmp_path / "killed.mcap"
+    recorder = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "himm_services.cli",
+            "record",
+            str(path),
+            "--connect",
+            f"tcp/127.0.0.1:{zenoh_port}",
+        ],
+        stderr=subprocess.DEVNULL,
+    )
+    pub = source.session.declare_publisher("himm/r1/odom")
+    try:
+        assert wait_for(lambda: pub.matching_status.matching, 60), "the recorder never subscribed"
+        sent = 0
+        started = time.monotonic()
+        while time.monotonic() - started < 3.5:  # 50 Hz odometry for 3.5 s
+            pub.put(payload("himm.odometry_v1"))
+            sent += 1
+            time.sleep(0.02)
+        os.kill(recorder.pid, signal.SIGKILL)
+    finally:
+        recorder.wait(10)
+    reasons: list[str] = []
+    with path.open("rb") as stream:
+        samples = read_recording(stream, on_damage=reasons.append)
+    assert reasons and 0.5 * sent <= len(samples) <= sent  # everything but about the last second
