@@ -255,19 +255,25 @@ def _bus_settings(command: str, connect: str | None):  # -> HimmSettings | None
         return None
 
 
-def _record(args: argparse.Namespace) -> int:
+def _stop_on_signals():  # -> threading.Event
+    """An event set by SIGINT (Ctrl-C) or SIGTERM, for commands that run until stopped."""
     import signal
     import threading
 
+    stop = threading.Event()
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, lambda *_: stop.set())
+    return stop
+
+
+def _record(args: argparse.Namespace) -> int:
     from himm_services.bus import Bus
     from himm_services.recorder import record, summary_json
 
     settings = _bus_settings("record", args.connect)
     if settings is None:
         return 2
-    stop = threading.Event()
-    for signum in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(signum, lambda *_: stop.set())
+    stop = _stop_on_signals()
     try:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         with Bus(settings, "recorder") as bus:
@@ -304,8 +310,6 @@ def _replay(args: argparse.Namespace) -> int:
 
 
 def _foxglove(args: argparse.Namespace) -> int:
-    import signal
-    import threading
     import time
 
     from himm_services.bus import Bus
@@ -314,9 +318,7 @@ def _foxglove(args: argparse.Namespace) -> int:
     settings = _bus_settings("foxglove", args.connect)
     if settings is None:
         return 2
-    stop = threading.Event()
-    for signum in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(signum, lambda *_: stop.set())
+    stop = _stop_on_signals()
     deadline = time.monotonic() + args.duration if args.duration else float("inf")
 
     def should_stop() -> bool:

@@ -16,7 +16,7 @@ import pytest
 from mcap.reader import make_reader
 from websockets.sync.client import connect
 
-from archive_support import BusMapper
+from archive_support import BusMapper, wait_for
 from himm import codec
 from himm.grid import HistogramGrid
 from himm.messages import SonarScan
@@ -75,7 +75,9 @@ def publish_everything(mapper: BusMapper, source: Bus) -> None:
             ("himm.drive_cmd_v1", f"himm/{ROBOT}/drive/cmd"),
         )
     }
-    assert wait(lambda: all(p.matching_status.matching for p in publishers.values()))  # the bridge listens
+    assert wait_for(
+        lambda: all(p.matching_status.matching for p in publishers.values())
+    )  # the bridge listens
     for name, publisher in publishers.items():
         publisher.put(golden(name))
         publisher.undeclare()
@@ -109,10 +111,10 @@ def test_a_foxglove_client_sees_every_channel_and_gets_its_messages(zenoh_port: 
                 daemon=True,
             )
             thread.start()
-            assert wait(lambda: bool(lines)), "the bridge did not start"
+            assert wait_for(lambda: bool(lines)), "the bridge did not start"
             port = int(lines[0].split("ws://127.0.0.1:")[1].split(" ")[0])
             publish_everything(mapper, source)
-            assert wait(lambda: mapper.snapshots_served > 0)  # the bridge's replica asked
+            assert wait_for(lambda: mapper.snapshots_served > 0)  # the bridge's replica asked
             time.sleep(1.0)
             publish_everything(mapper, source)  # again, now that the channels exist for a client
             with connect(f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"]) as ws:
@@ -150,15 +152,6 @@ def test_a_foxglove_client_sees_every_channel_and_gets_its_messages(zenoh_port: 
         assert schemas[topic] == schema and messages[topic], topic
     vfh = json.loads(messages[f"/{ROBOT}/vfh"][0])
     assert len(vfh["density"]) > 0 and math.isfinite(vfh["steer_rad"])
-
-
-def wait(predicate, timeout: float = 10.0) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.05)
-    return False
 
 
 def advertised_channels(ws) -> dict[str, dict]:

@@ -14,6 +14,7 @@ from pathlib import Path
 import pytest
 from mcap.reader import make_reader
 
+from archive_support import wait_for
 from himm_services.bus import Bus, Inbound, Inbox
 from himm_services.recorder import (
     DEFAULT_REPLAY_TOPICS,
@@ -45,15 +46,6 @@ GARBAGE = b"\xc1 not msgpack"
 
 def payload(vector: str | None) -> bytes:
     return GARBAGE if vector is None else (GOLDEN / f"{vector}.msgpack").read_bytes()
-
-
-def wait_for(predicate, timeout: float = 5.0) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.01)
-    return False
 
 
 @pytest.fixture
