@@ -28,6 +28,7 @@ import zenoh
 from himm import keys
 from himm.grid import HistogramGrid
 from himm.messages import GridDelta, GridSnapshot
+from himm.replica import delta_since, snapshot_of
 from himm_services.bench.workload import sonar_readings
 from himm_services.bus import Bus, Flow, Inbox, reply
 from himm_services.settings import HimmSettings
@@ -103,22 +104,13 @@ class BusMapper:
             self.grid.apply(
                 x[lo : lo + readings], y[lo : lo + readings], theta[lo : lo + readings], r[lo : lo + readings]
             )
-            cells, values = self.grid.changes_since(self.point)
-            self.point = self.grid.checkpoint()
-            if len(values) == 0:
+            delta, self.point = delta_since(
+                self.grid, self.point, self.robot, self.map_id, self.seq + 1, (self.seq + 1) * 1_000_000
+            )
+            if len(delta.values) == 0:
                 return None
             self.seq += 1
-            self.deltas.append((cells.copy(), values.copy()))
-            delta = GridDelta(
-                robot_id=self.robot,
-                map_id=self.map_id,
-                seq=self.seq,
-                stamp_ns=self.seq * 1_000_000,
-                frame_id="map",
-                cell_size_m=self.grid.cell_size,
-                cells=cells,
-                values=values,
-            )
+            self.deltas.append((delta.cells.copy(), delta.values.copy()))
         if publish:
             self.publisher.put(delta)
         return delta
@@ -134,17 +126,7 @@ class BusMapper:
 
     def snapshot(self) -> GridSnapshot:
         with self.lock:
-            cells, values = self.grid.known_cells()
-            return GridSnapshot(
-                robot_id=self.robot,
-                map_id=self.map_id,
-                seq=self.seq,
-                stamp_ns=self.seq * 1_000_000,
-                frame_id="map",
-                cell_size_m=self.grid.cell_size,
-                cells=cells,
-                values=values,
-            )
+            return snapshot_of(self.grid, self.robot, self.map_id, self.seq, self.seq * 1_000_000)
 
     def _serve(self) -> None:
         while not self._stop.is_set():

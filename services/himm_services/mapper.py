@@ -21,6 +21,7 @@ from himm import keys
 from himm.certainty import HimmParams
 from himm.grid import HistogramGrid
 from himm.messages import GridDelta, GridSnapshot, SonarScan
+from himm.replica import delta_since, snapshot_of
 from himm_services.bus import Bus, Flow, Inbound, Inbox, TypedPublisher, reply_many
 from himm_services.runtime import Runtime, run_service
 from himm_services.settings import HimmSettings
@@ -68,37 +69,17 @@ class Mapper:
         result = state.grid.apply(scan.x_m, scan.y_m, scan.theta_rad, scan.range_m)
         self.bus.counters.add("readings_applied", result.applied)
         self.bus.counters.add("readings_rejected", result.rejected)
-        cells, values = state.grid.changes_since(state.point)
-        state.point = state.grid.checkpoint()
         state.seq += 1
         state.scans += 1
         state.last_stamp_ns = scan.stamp_ns
-        state.publisher.put(
-            GridDelta(
-                robot_id=state.robot,
-                map_id=self.map_id,
-                seq=state.seq,
-                stamp_ns=scan.stamp_ns,
-                frame_id="map",
-                cell_size_m=state.grid.cell_size,
-                cells=cells,
-                values=values,
-            )
+        delta, state.point = delta_since(
+            state.grid, state.point, state.robot, self.map_id, state.seq, scan.stamp_ns
         )
+        state.publisher.put(delta)
 
     def snapshot(self, robot: str) -> GridSnapshot:
         state = self.maps[robot]
-        cells, values = state.grid.known_cells()
-        return GridSnapshot(
-            robot_id=robot,
-            map_id=self.map_id,
-            seq=state.seq,
-            stamp_ns=state.last_stamp_ns,
-            frame_id="map",
-            cell_size_m=state.grid.cell_size,
-            cells=cells,
-            values=values,
-        )
+        return snapshot_of(state.grid, robot, self.map_id, state.seq, state.last_stamp_ns)
 
     def on_query(self, query: zenoh.Query) -> None:
         asked = zenoh.KeyExpr(str(query.key_expr))

@@ -9,7 +9,8 @@ than it are applied. While stale it keeps the grid it has, so a consumer can go 
 using the last good map and say so in its status.
 
 Pure state machine: the service decides how to fetch a snapshot when
-:attr:`GridReplica.needs_snapshot` is set.
+:attr:`GridReplica.needs_snapshot` is set. :func:`delta_since` and :func:`snapshot_of`
+are the mapper's side: the messages a replica is kept from.
 """
 
 from __future__ import annotations
@@ -142,3 +143,45 @@ class GridReplica:
     def _check_robot(self, robot_id: str) -> None:
         if robot_id != self.robot_id:
             raise ValueError(f"message for robot {robot_id!r} given to the replica of {self.robot_id!r}")
+
+
+def delta_since(
+    grid: HistogramGrid,
+    point: int,
+    robot_id: str,
+    map_id: str,
+    seq: int,
+    stamp_ns: int,
+    frame_id: str = "map",
+) -> tuple[GridDelta, int]:
+    """The cells of ``grid`` changed since checkpoint ``point`` as delta ``seq``, and the
+    checkpoint the next delta starts from."""
+    cells, values = grid.changes_since(point)
+    delta = GridDelta(
+        robot_id=robot_id,
+        map_id=map_id,
+        seq=seq,
+        stamp_ns=stamp_ns,
+        frame_id=frame_id,
+        cell_size_m=grid.cell_size,
+        cells=cells,
+        values=values,
+    )
+    return delta, grid.checkpoint()
+
+
+def snapshot_of(
+    grid: HistogramGrid, robot_id: str, map_id: str, seq: int, stamp_ns: int, frame_id: str = "map"
+) -> GridSnapshot:
+    """Every known cell of ``grid``, as of delta ``seq``."""
+    cells, values = grid.known_cells()
+    return GridSnapshot(
+        robot_id=robot_id,
+        map_id=map_id,
+        seq=seq,
+        stamp_ns=stamp_ns,
+        frame_id=frame_id,
+        cell_size_m=grid.cell_size,
+        cells=cells,
+        values=values,
+    )

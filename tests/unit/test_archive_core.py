@@ -12,6 +12,7 @@ import pytest
 from himm.grid import HistogramGrid
 from himm.map_export import raster_of
 from himm.messages import GridDelta, GridSnapshot
+from himm.replica import delta_since, snapshot_of
 from himm_services.archive.replicas import ArchiveCore, ReplicaRegistry
 from himm_services.archive.storage import SQLiteRepository
 from himm_services.bus import Counters
@@ -34,32 +35,12 @@ class Mapper:
         cells = self.rng.integers(-40, 40, (50, 2))
         values = self.rng.integers(0, 16, 50)
         self.grid.apply_delta(cells, values)
-        changed, vals = self.grid.changes_since(self.point)
-        self.point = self.grid.checkpoint()
         self.seq += 1
-        return GridDelta(
-            robot_id=self.robot,
-            map_id=self.map_id,
-            seq=self.seq,
-            stamp_ns=self.seq,
-            frame_id="map",
-            cell_size_m=0.1,
-            cells=changed,
-            values=vals,
-        )
+        delta, self.point = delta_since(self.grid, self.point, self.robot, self.map_id, self.seq, self.seq)
+        return delta
 
     def snapshot(self) -> GridSnapshot:
-        cells, values = self.grid.known_cells()
-        return GridSnapshot(
-            robot_id=self.robot,
-            map_id=self.map_id,
-            seq=self.seq,
-            stamp_ns=self.seq,
-            frame_id="map",
-            cell_size_m=0.1,
-            cells=cells,
-            values=values,
-        )
+        return snapshot_of(self.grid, self.robot, self.map_id, self.seq, self.seq)
 
 
 @pytest.fixture

@@ -7,7 +7,7 @@ import pytest
 
 from himm.grid import HistogramGrid
 from himm.messages import GridDelta, GridSnapshot
-from himm.replica import DeltaOutcome, GridReplica, ReplicaState
+from himm.replica import DeltaOutcome, GridReplica, ReplicaState, delta_since, snapshot_of
 
 
 class Mapper:
@@ -24,32 +24,12 @@ class Mapper:
         n = 24
         r = self.rng
         self.grid.apply(r.uniform(-3, 3, n), r.uniform(-3, 3, n), r.uniform(-4, 4, n), r.uniform(0.3, 2.2, n))
-        cells, values = self.grid.changes_since(self.point)
-        self.point = self.grid.checkpoint()
         self.seq += 1
-        return GridDelta(
-            robot_id="r1",
-            map_id=self.map_id,
-            seq=self.seq,
-            stamp_ns=self.seq,
-            frame_id="map",
-            cell_size_m=0.1,
-            cells=cells,
-            values=values,
-        )
+        delta, self.point = delta_since(self.grid, self.point, "r1", self.map_id, self.seq, self.seq)
+        return delta
 
     def snapshot(self) -> GridSnapshot:
-        cells, values = self.grid.known_cells()
-        return GridSnapshot(
-            robot_id="r1",
-            map_id=self.map_id,
-            seq=self.seq,
-            stamp_ns=self.seq,
-            frame_id="map",
-            cell_size_m=0.1,
-            cells=cells,
-            values=values,
-        )
+        return snapshot_of(self.grid, "r1", self.map_id, self.seq, self.seq)
 
 
 def test_snapshot_then_deltas_in_order_stay_identical() -> None:
