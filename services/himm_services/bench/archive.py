@@ -27,7 +27,6 @@ Per scenario and client count: ``p50_ms``, ``p99_ms`` (of per-request latencies)
 from __future__ import annotations
 
 import os
-import platform
 import socket
 import subprocess
 import sys
@@ -41,6 +40,7 @@ import httpx
 import numpy as np
 
 from himm.map_export import MapRaster, states_of
+from himm_services.bench import machine
 
 MAP_ID = "bench-map"
 ROBOT_ID = "bench"
@@ -268,12 +268,7 @@ def _run(url: str, requests: int, cold: int, seed_s: float) -> dict[str, Any]:
         "measured": measured,
         "floors": FLOORS,
         "meets_floors": meets,
-        "machine": {
-            "python": platform.python_version(),
-            "cpus": os.cpu_count(),
-            "processor": platform.processor() or platform.machine(),
-            "note": "client threads and the server share the machine's cores",
-        },
+        "machine": machine(note="client threads and the server share the machine's cores"),
     }
 
 

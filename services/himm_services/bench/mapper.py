@@ -18,7 +18,6 @@ on a shared machine are noisy, the ratio much less so.
 from __future__ import annotations
 
 import os
-import platform
 import statistics
 import subprocess
 import sys
@@ -26,11 +25,11 @@ import tempfile
 import time
 from typing import Any
 
-import numba
 import numpy as np
 
 from himm.grid import HistogramGrid
 from himm.grid_reference import ReferenceGrid
+from himm_services.bench import machine
 from himm_services.bench.workload import sonar_readings
 
 FLOORS = {"batch_readings_per_s": 8e6, "scan_readings_per_s": 1e6, "speedup_vs_reference": 30.0}
@@ -118,13 +117,7 @@ def run(
         "compile_s": {"cold_cache": round(cold, 3), "warm_cache": round(warm, 3)},
         "floors": FLOORS,
         "meets_floors": all(figures[k] >= v for k, v in FLOORS.items()) and identical,
-        "machine": {
-            "python": platform.python_version(),
-            "numba": numba.__version__,
-            "numpy": np.__version__,
-            "cpus": os.cpu_count(),
-            "processor": platform.processor() or platform.machine(),
-        },
+        "machine": machine(),
     }
 
 

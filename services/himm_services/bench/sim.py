@@ -15,17 +15,13 @@ scan in at most 1 ms on one core, i.e. >= 1000 scans/s (>= 160x real time).
 
 from __future__ import annotations
 
-import os
-import platform
 import statistics
 import time
 from typing import Any
 
-import numba
-import numpy as np
-
 from himm.course_files import load_course
 from himm.simulator import Simulation
+from himm_services.bench import machine
 from himm_services.quicklook import head_for
 
 COURSES = ("fig4", "cluttered")
@@ -85,11 +81,5 @@ def run(scans: int = 2000, repeat: int = 5) -> dict[str, Any]:
         **figures,
         "floors": FLOORS,
         "meets_floors": all(figures[k] >= v for k, v in FLOORS.items()),
-        "machine": {
-            "python": platform.python_version(),
-            "numba": numba.__version__,
-            "numpy": np.__version__,
-            "cpus": os.cpu_count(),
-            "processor": platform.processor() or platform.machine(),
-        },
+        "machine": machine(),
     }

@@ -21,8 +21,6 @@ Everything runs on loopback on free ports; each step starts a fresh stack.
 from __future__ import annotations
 
 import gc
-import os
-import platform
 import tempfile
 import threading
 import time
@@ -33,6 +31,7 @@ import psutil
 
 from himm import keys
 from himm.messages import DriveCommand, ServiceStatus, SonarScan
+from himm_services.bench import machine
 from himm_services.bus import Bus, Inbound, Inbox
 from himm_services.settings import HimmSettings
 from himm_services.stack import START_ORDER, StackConfig
@@ -255,7 +254,7 @@ def run(
             and figures["reaction_p99_ms_one_robot"] <= FLOORS["reaction_p99_ms_one_robot"]
             and figures["max_realtime_robots"] >= FLOORS["max_realtime_robots"]
         ),
-        "machine": {"cpus": os.cpu_count(), "python": platform.python_version()},
+        "machine": machine(),
     }
 
 
