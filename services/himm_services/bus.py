@@ -175,6 +175,7 @@ class Bus:
         self.counters = counters if counters is not None else Counters()
         self.session: zenoh.Session | None = None
         self._entities: list[object] = []
+        self._statuses: list[tuple[Callable[[str, str], None], list[str]]] = []
         self._last_malformed_log = 0.0
 
     def __enter__(self) -> Bus:
@@ -193,6 +194,16 @@ class Bus:
         self.close()
 
     def close(self) -> None:
+        """Say "stopping" on every status key that has not said it yet, then undeclare all."""
+        pending = [publish for publish, last in self._statuses if last[0] != "stopping"]
+        for publish in pending:
+            try:
+                publish("stopping", "")
+            except Exception:  # noqa: BLE001 - shutting down; the session close cleans up
+                log.debug("status publish failed", exc_info=True)
+        if pending:
+            time.sleep(0.05)  # let the last status leave before the session closes
+        self._statuses.clear()
         for entity in reversed(self._entities):
             undeclare = getattr(entity, "undeclare", None)
             if undeclare is not None:
@@ -267,10 +278,13 @@ class Bus:
         return message
 
     def status_publisher(self, robot: str) -> Callable[[str, str], None]:
-        """A function ``publish(state, detail)`` sending this service's status for ``robot``."""
+        """A function ``publish(state, detail)`` sending this service's status for ``robot``;
+        closing the bus sends "stopping" on it unless the service already did."""
         pub = self.publisher(keys.status_key(robot, self.service), ServiceStatus, Flow.STATUS, "status")
+        last = [""]
 
         def publish(state: str, detail: str = "") -> None:
+            last[0] = state
             counters = {k[:64]: v for k, v in sorted(self.counters.snapshot().items())[:64]}
             pub.put(
                 ServiceStatus(
@@ -283,6 +297,7 @@ class Bus:
                 )
             )
 
+        self._statuses.append((publish, last))
         return publish
 
 

@@ -179,9 +179,6 @@ def serve(settings: DriveSettings, runtime: Runtime) -> None:
             # Commands take effect at the next step (they are stamped on the simulation
             # clock), so waking before it would only burn CPU the reaction path needs.
             time.sleep(max(0.0, next_tick - time.monotonic()))
-        for publish_status in status.values():
-            publish_status("stopping", "")
-        time.sleep(0.05)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -118,9 +118,6 @@ def serve(settings: MapperSettings, runtime: Runtime) -> None:
                 bus.counters.set("inbox_dropped", scans.dropped)
                 for robot, publish in status.items():
                     publish("ok", f"map {mapper.map_id}, {mapper.maps[robot].seq} deltas")
-        for publish in status.values():
-            publish("stopping", "")
-        time.sleep(0.05)  # let the last status leave before the session closes
 
 
 def main(argv: list[str] | None = None) -> int:

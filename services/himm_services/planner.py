@@ -236,9 +236,6 @@ def serve(settings: PlannerSettings, runtime: Runtime) -> None:
                     plan = planner.robots[robot]
                     state = "degraded" if plan.replica.needs_snapshot or plan.stale else "ok"
                     publish(state, f"replica {plan.replica.state.value}, goal {plan.goal}")
-        for publish in status.values():
-            publish("stopping", "")
-        time.sleep(0.05)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -91,4 +91,3 @@ def serve_serial(settings, runtime: Runtime) -> None:  # settings: DriveSettings
                 time.sleep(0.002)
         finally:
             link.close()
-            publish_status("stopping", "")

@@ -89,4 +89,3 @@ def serve_serial(settings, runtime: Runtime) -> None:  # settings: SonarSettings
                     publish_status("ok" if seq else "degraded", f"{seq} scans" if seq else "no firings yet")
         finally:
             link.close()
-            publish_status("stopping", "")

@@ -163,9 +163,6 @@ def serve(settings: SonarSettings, runtime: Runtime) -> None:
             # Poses that arrive meanwhile wait in the inbox: they are read, in order,
             # before the next scan is made, so there is no reason to wake earlier.
             time.sleep(max(0.0, min(next_start.values()) + period - time.time()))
-        for publish in status.values():
-            publish("stopping", "")
-        time.sleep(0.05)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -101,3 +101,33 @@ def test_a_full_inbox_drops_the_oldest() -> None:
     for i in range(5):
         inbox.offer(i)
     assert inbox.dropped == 3 and inbox.take(0) == 3 and inbox.take(0) == 4 and inbox.take(0.01) is None
+
+
+def test_closing_the_bus_says_stopping_once_on_every_status_key(zenoh_port: int) -> None:
+    a_settings, b_settings = settings_pair(zenoh_port)
+    inbox: Inbox[Inbound] = Inbox()
+    with Bus(a_settings, "monitor") as watcher:
+        watcher.subscribe("himm/*/status/*", "status", inbox)
+        with Bus(b_settings, "mapper") as mapper:
+            r1, r2 = mapper.status_publisher("r1"), mapper.status_publisher("r2")
+            time.sleep(0.3)  # let the subscription propagate
+            r1("ok", "mapping")
+            r2("stopping", "said by the service itself")
+        assert wait_for(lambda: len(inbox) >= 3)
+        time.sleep(0.2)  # nothing more comes
+        states = [
+            (s.robot_id, s.state, s.detail)
+            for s in (watcher.decode(i, ServiceStatus) for i in inbox_items(inbox))
+        ]
+    assert sorted(states) == [
+        ("r1", "ok", "mapping"),
+        ("r1", "stopping", ""),
+        ("r2", "stopping", "said by the service itself"),
+    ]
+
+
+def inbox_items(inbox: Inbox[Inbound]) -> list[Inbound]:
+    items = []
+    while (item := inbox.take(0)) is not None:
+        items.append(item)
+    return items
