@@ -54,6 +54,39 @@ def add_parsers(commands: Subcommands) -> None:
         help="the robot: sim (the course, simulated; default) or ros2 (a ROS 2 robot on DDS: Range topics "
         "and /odom in, /cmd_vel out; goals from REST or RViz)",
     )
+    up.add_argument(
+        "--role",
+        choices=("all", "robot", "fleet"),
+        default="all",
+        help="all: the whole stack here (default); robot: this robot's router, gateways, mapper and "
+        "planner, its router meshed to the fleet's (--fleet); fleet: the fleet's router and archive, "
+        "listening for robots (README: Deployment)",
+    )
+    up.add_argument(
+        "--fleet",
+        metavar="ENDPOINT",
+        help="--role robot: the fleet's router, e.g. tls/fleet.lan:7447 (without it the robot runs alone)",
+    )
+    up.add_argument(
+        "--robot-id",
+        action="append",
+        default=[],
+        metavar="ID",
+        help="--role robot: this robot's id (repeatable; default r1..rN from --robots)",
+    )
+    up.add_argument(
+        "--listen",
+        metavar="HOST",
+        default=None,
+        help="the router's address (default 127.0.0.1; --role fleet: 0.0.0.0, for the robots)",
+    )
+    up.add_argument(
+        "--secrets",
+        type=Path,
+        default=None,
+        help="the security folder (default DATA_DIR/security; a split role's: the folder himm secure "
+        "split made for this machine)",
+    )
     up.add_argument("--duration", type=positive_float, default=None, help="stop after this many seconds")
     up.set_defaults(handler=_up)
 
@@ -72,11 +105,24 @@ def _up(args: argparse.Namespace) -> int:
     if args.backend == "ros2" and args.robots != 1:
         sys.stderr.write("himm up: --backend ros2 drives one ROS 2 robot (r1); leave out --robots\n")
         return 2
+    from himm.wire import keys
+
+    if args.role != "robot" and (args.fleet or args.robot_id):
+        sys.stderr.write("himm up: --fleet and --robot-id are for --role robot\n")
+        return 2
+    try:
+        robot_names = tuple(keys.validate_robot_id(r) for r in args.robot_id)
+    except ValueError as exc:
+        sys.stderr.write(f"himm up: --robot-id: {exc}\n")
+        return 2
+    listen = args.listen or ("0.0.0.0" if args.role == "fleet" else "127.0.0.1")
+    host = f"[{listen}]" if ":" in listen else listen
     config = StackConfig(
         course=args.course,
-        robots=args.robots,
+        robots=len(robot_names) or args.robots,
+        robot_names=robot_names,
         seed=args.seed,
-        zenoh_endpoint=f"tcp/127.0.0.1:{args.zenoh_port}",
+        zenoh_endpoint=f"tcp/{host}:{args.zenoh_port}",
         http_port=args.http_port,
         data_dir=str(args.data_dir),
         api_token=args.token,
@@ -84,6 +130,9 @@ def _up(args: argparse.Namespace) -> int:
         secure=not args.insecure,
         ros2=args.ros2,
         backend=args.backend,
+        role=args.role,
+        fleet_endpoint=args.fleet,
+        secrets_dir=str(args.secrets) if args.secrets is not None else None,
     )
     if args.insecure:
         sys.stderr.write(

@@ -17,9 +17,16 @@ ros2               ``goal`` (goals from ROS 2: RViz's "2D Goal Pose")
 operator           ``goal``
 replay             recorded sensor and map data (``himm replay``), no commands
 monitor            nothing: monitors, recorders, the Foxglove bridge, health
+robot-router       what a robot's own services write (sonar and drive gateways,
+                   mapper, planner), for those robots only
+fleet-router       what the fleet's services write (archive, operator): goals
 =================  ===========================================================
 
-plus, for a service, its own ``status/<service>`` and ``alive/<service>``. An identity
+plus, for a service, its own ``status/<service>`` and ``alive/<service>``. The two
+router roles are for a split deployment (``himm up --role robot|fleet``): each router
+sees the other as one session that carries the traffic of the services behind it, so it
+gets exactly the union of their rights, a robot's router scoped to its robots (a robot
+cannot write another robot's keys or goals, the fleet cannot drive a robot). An identity
 scoped to robots writes only those robots' keys (a robot's own gateways); an unscoped
 one writes any robot's. Identities are matched by the CN of their client certificate
 (``cert_common_names``, mutual TLS). Pure: no file is read or written here.
@@ -43,11 +50,14 @@ class Role:
         puts: topics it publishes.
         queryables: topics it answers queries on.
         service: the service name whose status and liveliness it declares (None: none).
+        relays: roles whose writes this one carries (a router meshed to another:
+            the services behind it).
     """
 
     puts: tuple[str, ...] = ()
     queryables: tuple[str, ...] = ()
     service: str | None = None
+    relays: tuple[str, ...] = ()
 
 
 #: What the replay identity may publish again: recorded sensor and map data. Drive
@@ -65,6 +75,11 @@ ROLES: dict[str, Role] = {
     "replay": Role(puts=REPLAY_TOPICS),
     "monitor": Role(),
 }
+#: The services on a robot's own computer in a split deployment, and on the fleet's.
+ROBOT_SERVICES = ("sonar-gateway", "drive-gateway", "mapper", "planner")
+FLEET_SERVICES = ("archive", "operator")
+ROLES["robot-router"] = Role(relays=ROBOT_SERVICES)
+ROLES["fleet-router"] = Role(relays=FLEET_SERVICES)
 
 #: zenoh's nine message kinds (egress must allow them all, or declared publishers see no
 #: matching subscriber and drop their puts at the source).
@@ -107,7 +122,7 @@ class Identity:
     @property
     def writes(self) -> bool:
         role = ROLES[self.role]
-        return bool(role.puts or role.queryables)
+        return bool(role.puts or role.queryables or role.relays)
 
 
 def _scope(identity: Identity) -> list[str]:
@@ -115,15 +130,22 @@ def _scope(identity: Identity) -> list[str]:
 
 
 def write_rules(identity: Identity) -> list[dict[str, Any]]:
-    """The ingress rules that let ``identity`` write what its role writes."""
+    """The ingress rules that let ``identity`` write what its role writes (a relaying
+    role: what each relayed role writes, in the identity's robot scope)."""
     role = ROLES[identity.role]
-    robots = _scope(identity)
+    rules = _role_rules(identity.name, role, _scope(identity))
+    for relayed in role.relays:
+        rules += _role_rules(f"{identity.name}-{relayed}", ROLES[relayed], _scope(identity))
+    return rules
+
+
+def _role_rules(prefix: str, role: Role, robots: list[str]) -> list[dict[str, Any]]:
     rules: list[dict[str, Any]] = []
 
     def rule(suffix: str, messages: list[str], key_exprs: list[str]) -> None:
         rules.append(
             {
-                "id": f"{identity.name}-{suffix}",
+                "id": f"{prefix}-{suffix}",
                 "flows": ["ingress"],
                 "permission": "allow",
                 "messages": messages,

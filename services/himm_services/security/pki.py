@@ -2,8 +2,10 @@
 
 One EC P-256 CA signs a server certificate for the router (its host names and
 addresses as subject alternative names, EKU serverAuth) and one client certificate per
-identity (CN = the identity's name, EKU clientAuth). zenoh's TLS link takes the client
-certificate's CN as the identity its access control matches (``cert_common_names``).
+identity (CN = the identity's name, EKU clientAuth); a router's certificate also has
+clientAuth, for a robot's router that connects to the fleet's (a split deployment).
+zenoh's TLS link takes the client certificate's CN as the identity its access control
+matches (``cert_common_names``).
 Keys are PKCS#8 PEM without a passphrase: they sit in files only their owner may read.
 """
 
@@ -100,7 +102,8 @@ def issue(
     not_before: dt.datetime | None = None,
 ) -> Issued:
     """A certificate signed by ``ca``: a client's (``server_hosts`` None, EKU clientAuth)
-    or the router's (EKU serverAuth, the hosts as subject alternative names)."""
+    or a router's (EKU serverAuth and clientAuth: routers connect to routers; the hosts as
+    subject alternative names)."""
     ca_cert = x509.load_pem_x509_certificate(ca.cert_pem)
     ca_key = serialization.load_pem_private_key(ca.key_pem, password=None)
     if not isinstance(ca_key, ec.EllipticCurvePrivateKey):
@@ -123,7 +126,11 @@ def issue(
     if server_hosts is not None:
         builder = builder.add_extension(
             x509.SubjectAlternativeName(_names(server_hosts)), critical=False
-        ).add_extension(x509.ExtendedKeyUsage([ExtendedKeyUsageOID.SERVER_AUTH]), critical=False)
+        ).add_extension(
+            # clientAuth too: a robot's router connects out to the fleet's with this certificate.
+            x509.ExtendedKeyUsage([ExtendedKeyUsageOID.SERVER_AUTH, ExtendedKeyUsageOID.CLIENT_AUTH]),
+            critical=False,
+        )
     else:
         builder = builder.add_extension(
             x509.ExtendedKeyUsage([ExtendedKeyUsageOID.CLIENT_AUTH]), critical=False

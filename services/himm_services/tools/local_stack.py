@@ -66,7 +66,7 @@ class LocalStack:
     def of(cls, config: StackConfig, pid: int) -> LocalStack:
         return cls(
             pid=pid,
-            endpoint=config.bus_endpoint,
+            endpoint=config.client_endpoint,
             secure=config.secure,
             security_dir=str(config.security_dir.resolve()),
             rest_api=f"http://{config.http_host}:{config.http_port}",

@@ -30,6 +30,14 @@ SERVICE_MODULES = {
 #: The order ``himm up`` starts them in (and stops them in reverse).
 START_ORDER = ("router", "archive", "mapper", "planner", "drive-gateway", "sonar-gateway")
 
+#: A split deployment (``himm up --role robot|fleet``): what runs on a robot's own
+#: computer (it maps and avoids with nothing but its sensors) and on the fleet's machine.
+#: Each has its own router; the robot's connects to the fleet's.
+ROLE_SERVICES = {
+    "robot": ("router", "mapper", "planner", "drive-gateway", "sonar-gateway"),
+    "fleet": ("router", "archive"),
+}
+
 
 #: service name -> "module:Class" of the settings it reads.
 SETTINGS_CLASSES = {
@@ -70,6 +78,12 @@ class StackConfig:
         ros2: also run ``himm service ros2`` (the stack seen from ROS 2 over DDS).
         backend: the gateways' backend: ``sim`` (the course, simulated) or ``ros2`` (a
             ROS 2 robot on DDS; the planner then waits for a goal).
+        role: ``all`` (everything on this machine), or one side of a split deployment:
+            ``robot`` (:data:`ROLE_SERVICES`; its router connects to ``fleet_endpoint``)
+            or ``fleet``; their security folders come from ``himm secure split``.
+        fleet_endpoint: the fleet's router, where a robot's router connects (``tcp/`` or
+            ``tls/HOST:PORT``; made ``tls/`` when secure).
+        robot_names: the robots' ids when not r1..rN (a robot's computer serves its own).
     """
 
     course: str = "fig4"
@@ -86,15 +100,19 @@ class StackConfig:
     extra_env: dict[str, dict[str, str]] = field(default_factory=dict)
     ros2: bool = False
     backend: Literal["sim", "ros2"] = "sim"
+    role: Literal["all", "robot", "fleet"] = "all"
+    fleet_endpoint: str | None = None
+    robot_names: tuple[str, ...] = ()
 
     @property
     def services(self) -> tuple[str, ...]:
         """The services this stack runs, in start order."""
-        return (*START_ORDER, "ros2") if self.ros2 else START_ORDER
+        own = ROLE_SERVICES.get(self.role, START_ORDER)
+        return (*own, "ros2") if self.ros2 else own
 
     @property
     def robot_ids(self) -> list[str]:
-        return [f"r{i + 1}" for i in range(self.robots)]
+        return list(self.robot_names) or [f"r{i + 1}" for i in range(self.robots)]
 
     @property
     def security_dir(self) -> Path:
@@ -105,6 +123,23 @@ class StackConfig:
     def bus_endpoint(self) -> str:
         """The router's endpoint as sessions connect to it: ``tls/...`` when secure."""
         host_port = self.zenoh_endpoint.split("/", 1)[1]
+        return f"{'tls' if self.secure else 'tcp'}/{host_port}"
+
+    @property
+    def client_endpoint(self) -> str:
+        """Where this machine's services connect: the router's endpoint, on loopback when
+        it listens on every address (no certificate names 0.0.0.0)."""
+        if self.router_host not in WILDCARDS:
+            return self.bus_endpoint
+        port = self.zenoh_endpoint.rpartition(":")[2]
+        return f"{'tls' if self.secure else 'tcp'}/127.0.0.1:{port}"
+
+    @property
+    def fleet_bus_endpoint(self) -> str | None:
+        """The fleet's router as a robot's router connects to it (``tls/`` when secure)."""
+        if self.fleet_endpoint is None:
+            return None
+        host_port = self.fleet_endpoint.split("/", 1)[-1]
         return f"{'tls' if self.secure else 'tcp'}/{host_port}"
 
     @property
@@ -124,7 +159,7 @@ class StackConfig:
     def client_settings(self, identity: str = "monitor") -> HimmSettings:
         """A client of this stack's router, as ``identity`` when the stack is secure."""
         folder = self.identity_dir(identity) if self.secure else None
-        return HimmSettings(zenoh_mode="client", zenoh_connect=[self.bus_endpoint], zenoh_identity=folder)
+        return HimmSettings(zenoh_mode="client", zenoh_connect=[self.client_endpoint], zenoh_identity=folder)
 
     def token(self) -> str:
         """The REST write token: the one given, or the generated one."""
@@ -147,12 +182,44 @@ def prepare_security(config: StackConfig, hosts: list[str] | None = None) -> Non
     from himm_services.security.store import SecurityStore
 
     store = SecurityStore(config.security_dir)
+    if config.role != "all":
+        check_split_security(config)
+        return
     if config.secure:
         names = [*(hosts or ()), *([config.router_host] if config.router_host not in WILDCARDS else [])]
         store.ensure(stack_identities(config.robot_ids), names)
     if config.api_token is not None:
         store.keep_token(config.api_token)  # the token file holds the token in use
     elif not config.secure:
+        store.ensure_token()
+
+
+class SecurityMissing(RuntimeError):
+    """A split role's security folder lacks what its processes need (its message says
+    how to make it)."""
+
+
+def check_split_security(config: StackConfig) -> None:
+    """A robot's or the fleet's folder is made by ``himm secure split`` on the fleet's
+    machine (one CA for both; a robot's folder holds no CA key), never here: say so
+    when something is missing. Only the REST token is kept here, as ``himm up`` keeps it."""
+    from himm_services.security.store import SecurityStore
+
+    store = SecurityStore(config.security_dir)
+    if config.secure:
+        needed = [*config.services, "monitor"]
+        missing = [n for n in needed if not (config.identity_dir(n) / "cert.pem").is_file()]
+        missing += [] if store.acl_file.is_file() else ["acl.json5"]
+        if missing:
+            side = "fleet" if config.role == "fleet" else "robot-ID"
+            raise SecurityMissing(
+                f"{config.security_dir} has no {', '.join(missing)}: make the folders on the fleet's "
+                "machine with himm secure split --dir DIR --fleet-host HOST --robot ID[:HOST] and "
+                f"copy DIR/{side} here (--secrets DIR/{side})"
+            )
+    if config.api_token is not None:
+        store.keep_token(config.api_token)
+    elif config.role == "fleet":
         store.ensure_token()
 
 
@@ -175,10 +242,13 @@ def service_env(service: str, config: StackConfig) -> dict[str, str]:
     robots = ",".join(config.robot_ids)
     if service == "router":
         env = {"HIMM_ZENOH_MODE": "router", "HIMM_ZENOH_LISTEN": config.bus_endpoint}
+        fleet = config.fleet_bus_endpoint
+        if config.role == "robot" and fleet is not None:
+            env["HIMM_ZENOH_CONNECT"] = fleet  # zenoh's router-to-router routing to the fleet
     else:
         env = {
             "HIMM_ZENOH_MODE": "client",
-            "HIMM_ZENOH_CONNECT": config.bus_endpoint,
+            "HIMM_ZENOH_CONNECT": config.client_endpoint,
             "HIMM_ROBOTS": robots,
         }
     secrets = str(config.security_dir)

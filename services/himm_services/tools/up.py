@@ -22,7 +22,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from himm_services.tools import local_stack
-from himm_services.tools.stack import START_ORDER, StackConfig, prepare_security, service_env
+from himm_services.tools.stack import (
+    START_ORDER,
+    SecurityMissing,
+    StackConfig,
+    prepare_security,
+    service_env,
+)
 
 
 @dataclass
@@ -224,10 +230,10 @@ def busy_ports(config: StackConfig) -> list[str]:
 
     host, _, port = config.zenoh_endpoint.split("/", 1)[1].rpartition(":")
     busy = []
-    for what, address in (
-        ("zenoh", (host.strip("[]"), int(port))),
-        ("REST", (config.http_host, config.http_port)),
-    ):
+    addresses = [("zenoh", (host.strip("[]"), int(port)))]
+    if "archive" in config.services:
+        addresses.append(("REST", (config.http_host, config.http_port)))
+    for what, address in addresses:
         with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
             s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as servers do: TIME_WAIT is free
             try:
@@ -263,6 +269,8 @@ def wait_for_endpoint(endpoint: str, timeout: float = 15.0) -> bool:
 
 def start_notes(config: StackConfig) -> list[str]:
     """What ``himm up`` tells its user at start: where things are and how to connect."""
+    if config.role == "robot":
+        return robot_notes(config)
     if config.secure:
         bus = (
             f"zenoh at {config.bus_endpoint} (mutual TLS, access control; "
@@ -275,14 +283,32 @@ def start_notes(config: StackConfig) -> list[str]:
     token_from = (
         f"--token, kept in {config.token_file}" if config.api_token is not None else str(config.token_file)
     )
+    what = (
+        "the fleet's router and archive (robots connect with himm up --role robot --fleet "
+        f"tls/THIS-HOST:{config.zenoh_endpoint.rpartition(':')[2]})"
+        if config.role == "fleet"
+        else f"{len(config.robot_ids)} robot(s) on {config.course}"
+    )
     return [
-        f"stack up: {config.robots} robot(s) on {config.course}; {bus}",
+        f"stack up: {what}; {bus}",
         f"console: http://{config.http_host}:{config.http_port}/ (in a browser)",
         f"REST API: http://{config.http_host}:{config.http_port}/docs (maps: /maps, robots: /robots)",
         f"REST write token (from {token_from}): {config.token()}",
         "watch: himm monitor --robot r1 (on this machine it finds the stack itself)",
         f"or, naming the router: himm monitor --robot r1 {connect}",
         "Foxglove: himm foxglove",
+        "stop: Ctrl-C",
+    ]
+
+
+def robot_notes(config: StackConfig) -> list[str]:
+    """What ``himm up --role robot`` tells its user."""
+    fleet = config.fleet_bus_endpoint or "no fleet (--fleet): this robot alone"
+    return [
+        f"robot up: {', '.join(config.robot_ids)} on {config.course}; router at {config.bus_endpoint}, "
+        f"meshed to the fleet's router at {fleet}",
+        "it maps and avoids obstacles with its own services: without the fleet's link it keeps going",
+        f"watch here: himm monitor --robot {config.robot_ids[0]} (or on the fleet's machine)",
         "stop: Ctrl-C",
     ]
 
@@ -310,7 +336,11 @@ def up(config: StackConfig, duration: float | None = None) -> int:
     def echo(line: str) -> None:
         sys.stdout.write(line + "\n")
 
-    supervisor = Supervisor(config, services=config.services, echo=echo)
+    try:
+        supervisor = Supervisor(config, services=config.services, echo=echo)
+    except SecurityMissing as exc:
+        sys.stderr.write(f"himm up: {exc}\n")
+        return 2
     supervisor.start()
     state = local_stack.write(local_stack.LocalStack.of(config, os.getpid()))
     for line in start_notes(config):

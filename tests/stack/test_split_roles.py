@@ -1,0 +1,168 @@
+"""A split deployment (issue 17, point 3): each robot's router, gateways, mapper and planner
+in a network namespace of its own (its computer), the fleet's router and archive in this
+one, the routers meshed over mutual TLS. With the fleet's link cut for 30 s the robot
+keeps avoiding obstacles and reaches its goal; once the link is back the archive catches
+up (a snapshot) with every earlier version kept; a robot whose onboard planner dies still
+stops within the drive's watchdog."""
+
+from __future__ import annotations
+
+import signal
+import time
+from collections.abc import Iterator
+
+import httpx
+import numpy as np
+import pytest
+from stack_support import Probe
+
+from himm.mapping.replica import GridReplica
+from himm.simulation.course_files import load_course
+from himm.wire import keys
+from himm.wire.messages import GridSnapshot
+from himm_services.tools.chaos.network import unavailable
+from himm_services.tools.split_stack import SplitStack
+
+pytestmark = pytest.mark.slow
+
+#: Obstacles all the way to the goal: the robot avoids them while the fleet is away.
+COURSE = "cluttered"
+GOAL = tuple(float(v) for v in load_course(COURSE).goal)
+CUT_S = 30.0
+WATCHDOG_MS = 300
+TOKEN = "split-token-0123"
+
+
+@pytest.fixture
+def split(tmp_path) -> Iterator[tuple[SplitStack, Probe]]:
+    reason = unavailable()
+    if reason is not None:
+        pytest.skip(reason)
+    stack = SplitStack(
+        tmp_path,
+        robots=1,
+        course=COURSE,
+        first_index=220,
+        api_token=TOKEN,
+        fleet_env={"archive": {"HIMM_VERSION_INTERVAL_S": "1.0"}},
+        restart=False,  # a service that dies stays dead: the test kills the planner on purpose
+    )
+    with stack:
+        assert stack.fleet_config is not None
+        probe = Probe(stack.fleet_config)  # the fleet's monitor, on the fleet's router
+        try:
+            yield stack, probe
+        finally:
+            probe.close()
+
+
+def versions(client: httpx.Client, robot: str = "r1") -> list[dict]:
+    maps = client.get("/maps", params={"robot_id": robot}).json()["maps"]
+    out = []
+    for m in maps:
+        out += [
+            {"map_id": m["map_id"], **v}
+            for v in client.get(f"/maps/{m['map_id']}/versions").json()["versions"]
+        ]
+    return out
+
+
+def metric(client: httpx.Client, name: str) -> float:
+    for line in client.get("/metrics").text.splitlines():
+        if line.startswith(name + " ") or line.startswith(name + "{"):
+            return float(line.rsplit(" ", 1)[1])
+    return 0.0
+
+
+def moving_since(probe: Probe, stamp_ns: int) -> bool:
+    truth = probe.latest_truth()
+    return truth is not None and truth.stamp_ns > stamp_ns and truth.speed_mps > 0.05
+
+
+def robot_grid(probe: Probe) -> GridReplica | None:
+    """The robot's own grid, from its mapper's snapshot (through both routers)."""
+    for snapshot in probe.bus.get(keys.grid_snapshot_key("r1"), GridSnapshot, timeout=5.0):
+        replica = GridReplica("r1")
+        replica.on_snapshot(snapshot)
+        return replica
+    return None
+
+
+def archive_matches_robot(client: httpx.Client, probe: Probe) -> bool:
+    """The archive's live map is the robot's grid, cell for cell, at the same seq."""
+    replica = robot_grid(probe)
+    live = client.get("/robots/r1/map/live")
+    if (
+        replica is None
+        or replica.grid is None
+        or live.status_code != 200
+        or live.json()["seq"] != replica.seq
+    ):
+        return False
+    import msgpack
+
+    r = client.get("/robots/r1/map/live/cells", headers={"Accept": "application/msgpack"})
+    doc = msgpack.unpackb(r.content)
+    h, w = doc["height"], doc["width"]
+    cv = np.frombuffer(doc["cv"], dtype=np.uint8).reshape(h, w)
+    known = np.frombuffer(doc["known"], dtype=np.uint8).reshape(h, w).astype(bool)
+    b = replica.grid.bounds()
+    return (
+        b is not None
+        and (doc["ix0"], doc["iy0"], doc["ix0"] + w, doc["iy0"] + h) == tuple(b)
+        and np.array_equal(cv, replica.grid.region(*b))
+        and np.array_equal(known, replica.grid.known_region(*b))
+    )
+
+
+def test_a_robot_without_the_fleet_keeps_going_and_the_archive_catches_up(split) -> None:
+    stack, probe = split
+    host = stack.hosts[0]
+    with httpx.Client(base_url=stack.api, timeout=10) as c:
+        assert probe.wait_for(lambda: moving_since(probe, 0), 60, stack.fleet), "the robot never started"
+        assert probe.wait_for(lambda: len(versions(c)) >= 1, 60, stack.fleet), "nothing archived"
+        before = versions(c)
+        trips = probe.counter("drive-gateway", "watchdog_trips")
+        resyncs = metric(c, "himm_archive_resyncs_total")
+        at_cut = probe.latest_truth()
+        assert at_cut is not None and at_cut.speed_mps > 0.05
+        host.network.down()
+        time.sleep(CUT_S)  # the fault's own duration, not a wait for a condition
+        host.network.up()
+        back_ns = time.time_ns()
+        assert probe.wait_for(lambda: (t := probe.latest_truth()) is not None and t.stamp_ns > back_ns, 30)
+        truth = probe.latest_truth()
+        assert truth is not None
+        # It drove on and arrived while the fleet was away, touching nothing.
+        assert probe.stopped_at(GOAL), (truth, at_cut)
+        assert not truth.collided, truth.collision_what
+        assert truth.sim_time_s - at_cut.sim_time_s >= CUT_S * 0.9
+        assert probe.wait_for(lambda: probe.statuses.get(("r1", "drive-gateway")) is not None, 10)
+        # The planner never went quiet long enough for the drive to stop the robot.
+        assert probe.counter("drive-gateway", "watchdog_trips") == trips
+        # The archive resyncs from a snapshot and loses no version archived before the cut.
+        assert probe.wait_for(lambda: metric(c, "himm_archive_resyncs_total") > resyncs, 60)
+        after = {(v["map_id"], v["version"]): v for v in versions(c)}
+        for v in before:
+            assert after.get((v["map_id"], v["version"])) == v, v
+        # The archive's map is the robot's: stop the sonar (the grid stands still), compare.
+        host.supervisor.kill("sonar-gateway", signal.SIGTERM)
+        assert probe.wait_for(lambda: archive_matches_robot(c, probe), 60), (
+            "the archive's map is not the robot's"
+        )
+        assert all(child.restarts == 0 for s in stack.supervisors() for child in s.children.values())
+
+
+def test_a_robot_whose_planner_dies_stops_within_the_watchdog(split) -> None:
+    stack, probe = split
+    host = stack.hosts[0]
+    assert probe.wait_for(lambda: moving_since(probe, 0), 60, stack.fleet), "the robot never started"
+    assert probe.wait_for(lambda: probe.statuses.get(("r1", "drive-gateway")) is not None, 10)
+    trips = probe.counter("drive-gateway", "watchdog_trips")
+    host.supervisor.kill("planner", signal.SIGKILL)
+    assert probe.wait_for(lambda: probe.counter("drive-gateway", "watchdog_trips") > trips, 15)
+    tripped = probe.counter("drive-gateway", "watchdog_last_trip_ms")
+    assert 0 < tripped <= WATCHDOG_MS, f"told to stop {tripped} ms after the last command"
+    killed_ns = time.time_ns()
+    assert probe.wait_for(lambda: (t := probe.latest_truth()) is not None and t.stamp_ns > killed_ns, 10)
+    assert probe.wait_for(lambda: (t := probe.latest_truth()) is not None and t.speed_mps < 0.05, 10)
