@@ -1,4 +1,4 @@
-"""``himm bench mapper|sim|archive|stack``: benchmarks that print their figures."""
+"""``himm bench mapper|sim|archive|stack|fleet``: benchmarks that print their figures."""
 
 from __future__ import annotations
 
@@ -22,6 +22,7 @@ def add_parsers(commands: Subcommands) -> None:
     _add_sim(benches)
     _add_archive(benches)
     _add_stack(benches)
+    _add_fleet(benches)
 
 
 def _add_mapper(benches: Subcommands) -> None:
@@ -103,6 +104,26 @@ def _add_stack(benches: Subcommands) -> None:
     parser.set_defaults(handler=_bench_stack)
 
 
+def _add_fleet(benches: Subcommands) -> None:
+    parser = benches.add_parser(
+        "fleet",
+        help="a split deployment (each robot's services in a network namespace of its own): the fleet "
+        "router's and archive's CPU per robot (needs root)",
+    )
+    add_json(parser)
+    parser.add_argument(
+        "--robots",
+        type=_robot_steps,
+        default=[1, 5, 10],
+        help="fleet sizes, increasing (default 1,5,10)",
+    )
+    parser.add_argument(
+        "--window", type=positive_float, default=15.0, help="measurement window per size [s] (default 15)"
+    )
+    add_update_readme(parser, "also rewrite the fleet table in this README.md")
+    parser.set_defaults(handler=_bench_fleet)
+
+
 def _robot_steps(text: str) -> list[int]:
     try:
         steps = [int(part) for part in text.split(",")]
@@ -140,3 +161,16 @@ def _bench_stack(args: argparse.Namespace) -> int:
 
     result = stack.run(steps=tuple(args.steps), window=args.window, repeats=args.repeats)
     return report(args, result, "bench-stack", stack.readme_section)
+
+
+def _bench_fleet(args: argparse.Namespace) -> int:
+    import sys
+
+    from himm_services.tools.bench import fleet
+
+    try:
+        result = fleet.run(robots=tuple(args.robots), window=args.window)
+    except RuntimeError as exc:
+        sys.stderr.write(f"himm bench fleet: {exc}\n")
+        return 2
+    return report(args, result, "bench-fleet", fleet.readme_section)
