@@ -13,6 +13,9 @@
 # with the monitor identity: himm monitor --connect tls/HOST:7447 --identity deploy/secrets/monitor.
 # The archive in PostgreSQL instead of SQLite (several archive processes, one database):
 #   HIMM_DB_PASSWORD=... docker compose --profile postgres up --build --scale archive=0
+# Robots that keep going without the fleet (each robot's router, gateways, mapper and
+# planner on its own computer, meshed to the fleet's router): deploy/compose.robot.yml on
+# each robot, deploy/compose.fleet.yml on the fleet's machine (README: Deployment).
 name: himm
 
 x-himm-service: &himm-service

@@ -30,6 +30,9 @@ from himm_services.security.store import ROUTER, SecurityStore
 
 #: The fleet's router's certificate CN.
 FLEET_ROUTER = ROUTER
+#: The router's name inside a compose file's network (deploy/compose.*.yml): in every
+#: router's certificate, so the containers beside it can check it.
+COMPOSE_HOST = "zenohd"
 
 
 def robot_router(robot: str) -> str:
@@ -79,7 +82,7 @@ def make(
         keys.validate_robot_id(robot)
     fleet = SecurityStore(fleet_folder(root))
     peers = [Identity(robot_router(r), "robot-router", (r,)) for r in sorted(robots)]
-    fleet.ensure(fleet_identities(), fleet_hosts, peers=peers)
+    fleet.ensure(fleet_identities(), [*fleet_hosts, COMPOSE_HOST], peers=peers)
     ca = fleet.ca()
     host = fleet_hosts[0]
     connect = [f"tls/{'[' + host + ']' if ':' in host else host}:{fleet_port}"]
@@ -88,7 +91,7 @@ def make(
         store = SecurityStore(robot_folder(root, robot))
         store.ensure(
             robot_identities(robot),
-            hosts,
+            [*hosts, COMPOSE_HOST],
             router_name=robot_router(robot),
             ca=ca,
             peers=[Identity(FLEET_ROUTER, "fleet-router")],

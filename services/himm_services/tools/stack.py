@@ -9,7 +9,7 @@ here). ``tests/stack/test_compose.py`` checks that the two agree.
 from __future__ import annotations
 
 import importlib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Literal
 
@@ -235,6 +235,12 @@ COMPOSE_CONFIG = StackConfig(
     data_dir="/data",
     secrets_dir=COMPOSE_SECRETS,
 )
+
+
+#: The split deployment's compose files (deploy/compose.robot.yml on a robot's computer,
+#: deploy/compose.fleet.yml on the fleet's machine), their folders from ``himm secure split``.
+ROBOT_COMPOSE_CONFIG = replace(COMPOSE_CONFIG, role="robot")
+FLEET_COMPOSE_CONFIG = replace(COMPOSE_CONFIG, role="fleet")
 
 
 def service_env(service: str, config: StackConfig) -> dict[str, str]:
