@@ -7,6 +7,7 @@ stops within the drive's watchdog."""
 
 from __future__ import annotations
 
+import math
 import signal
 import time
 from collections.abc import Iterator
@@ -17,9 +18,10 @@ import pytest
 from stack_support import Probe
 
 from himm.mapping.replica import GridReplica
+from himm.sensing.poses import Pose
 from himm.simulation.course_files import load_course
 from himm.wire import keys
-from himm.wire.messages import GridSnapshot
+from himm.wire.messages import GridSnapshot, SimTruth
 from himm_services.tools.chaos.network import unavailable
 from himm_services.tools.split_stack import SplitStack
 
@@ -29,6 +31,11 @@ pytestmark = pytest.mark.slow
 COURSE = "cluttered"
 GOAL = tuple(float(v) for v in load_course(COURSE).goal)
 CUT_S = 30.0
+#: The least the robot must come closer to its goal during the cut [m] (30 s at its
+#: 0.55 m/s mean on this course would be 16 m; the whole course is 11.3 m as the crow flies).
+PROGRESS_M = 4.0
+#: How far from its start the robot is when the link is cut [m].
+UNDER_WAY_M = 2.0
 WATCHDOG_MS = 300
 TOKEN = "split-token-0123"
 
@@ -72,6 +79,17 @@ def metric(client: httpx.Client, name: str) -> float:
         if line.startswith(name + " ") or line.startswith(name + "{"):
             return float(line.rsplit(" ", 1)[1])
     return 0.0
+
+
+def to_goal(truth: SimTruth) -> float:
+    """Straight-line distance from the robot to the goal [m]."""
+    return math.hypot(truth.x_m - GOAL[0], truth.y_m - GOAL[1])
+
+
+def travelled(probe: Probe, start: Pose) -> float:
+    """How far the robot is from its start [m] (0 before any truth)."""
+    truth = probe.latest_truth()
+    return 0.0 if truth is None else math.hypot(truth.x_m - start.x, truth.y_m - start.y)
 
 
 def moving_since(probe: Probe, stamp_ns: int) -> bool:
@@ -118,10 +136,22 @@ def archive_matches_robot(client: httpx.Client, probe: Probe) -> bool:
 def test_a_robot_without_the_fleet_keeps_going_and_the_archive_catches_up(split) -> None:
     stack, probe = split
     host = stack.hosts[0]
+
+    def status_since(service: str, stamp_ns: int) -> bool:
+        status = probe.statuses.get(("r1", service))
+        return status is not None and status.stamp_ns > stamp_ns
+
     with httpx.Client(base_url=stack.api, timeout=10) as c:
         assert probe.wait_for(lambda: moving_since(probe, 0), 60, stack.fleet), "the robot never started"
         assert probe.wait_for(lambda: len(versions(c)) >= 1, 60, stack.fleet), "nothing archived"
+        # Past the start (its snapshot, its first cycles on a loaded machine): under way.
+        start = load_course(COURSE).start
+        assert probe.wait_for(lambda: travelled(probe, start) >= UNDER_WAY_M, 60), probe.latest_truth()
         before = versions(c)
+        # The drive's trips so far (start-up on a loaded machine may have had one), from a
+        # status sent just now: the cut follows at once.
+        asked_ns = time.time_ns()
+        assert probe.wait_for(lambda: status_since("drive-gateway", asked_ns), 10)
         trips = probe.counter("drive-gateway", "watchdog_trips")
         resyncs = metric(c, "himm_archive_resyncs_total")
         at_cut = probe.latest_truth()
@@ -133,12 +163,17 @@ def test_a_robot_without_the_fleet_keeps_going_and_the_archive_catches_up(split)
         assert probe.wait_for(lambda: (t := probe.latest_truth()) is not None and t.stamp_ns > back_ns, 30)
         truth = probe.latest_truth()
         assert truth is not None
-        # It drove on and arrived while the fleet was away, touching nothing.
-        assert probe.stopped_at(GOAL), (truth, at_cut)
-        assert not truth.collided, truth.collision_what
+        # It drove on while the fleet was away (most of the way, or all of it: on a quiet
+        # machine it stands at its goal by now), touching nothing.
         assert truth.sim_time_s - at_cut.sim_time_s >= CUT_S * 0.9
-        assert probe.wait_for(lambda: probe.statuses.get(("r1", "drive-gateway")) is not None, 10)
-        # The planner never went quiet long enough for the drive to stop the robot.
+        assert to_goal(truth) < 0.5 or to_goal(at_cut) - to_goal(truth) >= PROGRESS_M, (at_cut, truth)
+        assert not truth.collided, truth.collision_what
+        assert probe.wait_for(lambda: probe.stopped_at(GOAL), 60), probe.latest_truth()
+        truth = probe.latest_truth()
+        assert truth is not None and not truth.collided, truth.collision_what
+        # The planner never went quiet long enough for the drive to stop the robot (a
+        # status the drive sent after the link's return says so).
+        assert probe.wait_for(lambda: status_since("drive-gateway", back_ns), 10)
         assert probe.counter("drive-gateway", "watchdog_trips") == trips
         # The archive resyncs from a snapshot and loses no version archived before the cut.
         assert probe.wait_for(lambda: metric(c, "himm_archive_resyncs_total") > resyncs, 60)

@@ -97,7 +97,10 @@ class Planner:
                 Navigator(create_planner(settings.planner, limits), params),
                 bus.publisher(keys.drive_cmd_key(robot), DriveCommand, Flow.COMMAND),
                 bus.publisher(keys.vfh_histogram_key(robot), PolarHistogram, Flow.MAP),
-                bus.publisher(keys.goal_active_key(robot), Goal, Flow.CONTROL, "goal_active"),
+                # Dropped rather than blocking (it is announced again every second): a
+                # blocking put bound for a router whose link is down holds up the robot's
+                # router, and the drive commands behind it, until the link times out.
+                bus.publisher(keys.goal_active_key(robot), Goal, Flow.STATUS, "goal_active"),
             )
             if settings.goal_x_m is not None and settings.goal_y_m is not None:
                 plan.goal = (settings.goal_x_m, settings.goal_y_m)

@@ -208,7 +208,8 @@ def readme_section(result: dict[str, Any]) -> str:
     )
     return (
         table + "\n" + note + "CPU share: CPU seconds per wall second (100% = one core), over "
-        f"{result['steps'][0]['window_s']} s "
-        f"windows while the robots drive the {result['course']} course; every robot's five processes share "
-        f"this machine's {result['machine']['cpus']} cores, so the rest of the machine is busy.\n"
+        f"{result['steps'][0]['window_s']} s windows while the robots drive the {result['course']} course "
+        "(or stand at its goal, still scanning: a grid delta per scan either way). The rest of the "
+        f"machine is the robots' own services, on this machine's {result['machine']['cpus']} cores here, "
+        "and whatever else ran beside the bench.\n"
     )
