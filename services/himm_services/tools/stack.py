@@ -210,6 +210,8 @@ def check_split_security(config: StackConfig) -> None:
         needed = [*config.services, "monitor"]
         missing = [n for n in needed if not (config.identity_dir(n) / "cert.pem").is_file()]
         missing += [] if store.acl_file.is_file() else ["acl.json5"]
+        # peers.json: the other side's router in the ACL (a one-machine folder has none)
+        missing += [] if store.peers_file.is_file() else ["peers.json"]
         if missing:
             side = "fleet" if config.role == "fleet" else "robot-ID"
             raise SecurityMissing(

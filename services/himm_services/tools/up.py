@@ -276,10 +276,10 @@ def start_notes(config: StackConfig) -> list[str]:
             f"zenoh at {config.bus_endpoint} (mutual TLS, access control; "
             f"certificates in {config.security_dir})"
         )
-        connect = f"--connect {config.bus_endpoint} --identity {config.identity_dir('monitor')}"
+        connect = f"--connect {config.client_endpoint} --identity {config.identity_dir('monitor')}"
     else:
         bus = f"zenoh at {config.bus_endpoint}, INSECURE: no TLS, no access control (closed lab network only)"
-        connect = f"--connect {config.bus_endpoint}"
+        connect = f"--connect {config.client_endpoint}"
     token_from = (
         f"--token, kept in {config.token_file}" if config.api_token is not None else str(config.token_file)
     )

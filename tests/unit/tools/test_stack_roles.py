@@ -10,6 +10,8 @@ from pathlib import Path
 import pytest
 
 from himm_services.security import machines
+from himm_services.security.acl import stack_identities
+from himm_services.security.store import SecurityStore
 from himm_services.tools.stack import SecurityMissing, StackConfig, prepare_security, service_env
 
 
@@ -45,6 +47,10 @@ def test_a_split_role_uses_the_folder_himm_secure_split_made_and_says_how_to_mak
     # the robot's folder has no fleet services: as the fleet's it is refused
     with pytest.raises(SecurityMissing, match="archive"):
         prepare_security(StackConfig(role="fleet", secrets_dir=str(folders["r1"])))
+    # a one-machine folder (himm up's, himm secure init's) has no peer router
+    SecurityStore(tmp_path / "one").ensure(stack_identities(["r1"]))
+    with pytest.raises(SecurityMissing, match="peers.json"):
+        prepare_security(StackConfig(role="robot", secrets_dir=str(tmp_path / "one")))
 
 
 @pytest.mark.parametrize(
