@@ -3,7 +3,10 @@
 ``himm up`` starts exactly these processes on this machine; ``docker-compose.yml``
 runs the same services with the same commands and settings in containers (only the
 router differs: zenohd from the eclipse/zenoh image there, ``himm service router``
-here). ``tests/stack/test_compose.py`` checks that the two agree.
+here). ``tests/stack/test_compose.py`` checks that the two agree. A split deployment
+(``role``: ``robot`` on each robot's computer, ``fleet`` on the fleet's machine, the
+robot's router meshed to the fleet's) runs :data:`ROLE_SERVICES`, as
+deploy/compose.robot.yml and deploy/compose.fleet.yml do.
 """
 
 from __future__ import annotations
