@@ -9,8 +9,11 @@ from __future__ import annotations
 
 import math
 import signal
+import subprocess
+import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 
 import httpx
 import numpy as np
@@ -23,7 +26,7 @@ from himm.simulation.course_files import load_course
 from himm.wire import keys
 from himm.wire.messages import GridSnapshot, SimTruth
 from himm_services.tools.chaos.network import unavailable
-from himm_services.tools.split_stack import SplitStack
+from himm_services.tools.split_stack import RobotHost, SplitStack
 
 pytestmark = pytest.mark.slow
 
@@ -81,6 +84,56 @@ def metric(client: httpx.Client, name: str) -> float:
     return 0.0
 
 
+#: A monitor on the robot's own router, in its namespace: prints the wall-clock instant
+#: [ns] each drive command reaches it, until its stdin closes.
+COMMAND_WATCH = """
+import sys, time
+from himm.wire import keys
+from himm.wire.messages import DriveCommand
+from himm_services.runtime.settings import HimmSettings
+from himm_services.tools.watch import BusWatcher
+endpoint, identity, robot = sys.argv[1:4]
+settings = HimmSettings(zenoh_mode="client", zenoh_connect=[endpoint], zenoh_identity=identity)
+watcher = BusWatcher(settings, "probe")
+def arrived(now, command):
+    print(time.time_ns(), flush=True)
+watcher.on(keys.drive_cmd_key(robot), "drive_cmd", DriveCommand, arrived)
+sys.stdin.read()
+watcher.close()
+"""
+
+
+@contextmanager
+def robot_side_commands(host: RobotHost) -> Iterator[Callable[[], list[int]]]:
+    """Watch the drive commands on the robot's side of the link (what the fleet cannot
+    see while the link is down); yields a function that stops it and returns the instants."""
+    watch = subprocess.Popen(
+        [*host.network.prefix(), sys.executable, "-c", COMMAND_WATCH]
+        + [host.config.client_endpoint, str(host.config.identity_dir("monitor")), host.robot],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    assert watch.stdin is not None and watch.stdout is not None
+
+    def stop() -> list[int]:
+        out, _ = watch.communicate(timeout=20)
+        return [int(line) for line in out.split()]
+
+    try:
+        yield stop
+    finally:
+        if watch.poll() is None:
+            watch.kill()
+            watch.wait()
+
+
+def longest_gap_ms(instants: list[int], since_ns: int, until_ns: int) -> float:
+    """The longest time between two commands in [since_ns, until_ns] (its ends included) [ms]."""
+    inside = [since_ns, *(t for t in instants if since_ns <= t <= until_ns), until_ns]
+    return max(b - a for a, b in zip(inside, inside[1:], strict=False)) / 1e6
+
+
 def to_goal(truth: SimTruth) -> float:
     """Straight-line distance from the robot to the goal [m]."""
     return math.hypot(truth.x_m - GOAL[0], truth.y_m - GOAL[1])
@@ -133,7 +186,7 @@ def archive_matches_robot(client: httpx.Client, probe: Probe) -> bool:
     )
 
 
-def test_a_robot_without_the_fleet_keeps_going_and_the_archive_catches_up(split) -> None:
+def test_a_robot_without_the_fleet_keeps_going_and_the_archive_catches_up(split, record_property) -> None:
     stack, probe = split
     host = stack.hosts[0]
 
@@ -156,10 +209,18 @@ def test_a_robot_without_the_fleet_keeps_going_and_the_archive_catches_up(split)
         resyncs = metric(c, "himm_archive_resyncs_total")
         at_cut = probe.latest_truth()
         assert at_cut is not None and at_cut.speed_mps > 0.05
-        host.network.down()
-        time.sleep(CUT_S)  # the fault's own duration, not a wait for a condition
-        host.network.up()
-        back_ns = time.time_ns()
+        with robot_side_commands(host) as commands:
+            time.sleep(1.0)  # its session joins the robot's router
+            cut_ns = time.time_ns()
+            host.network.down()
+            time.sleep(CUT_S)  # the fault's own duration, not a wait for a condition
+            host.network.up()
+            back_ns = time.time_ns()
+            instants = commands()
+        # On the robot's side the planner drove on: never a gap the watchdog would stop.
+        gap = longest_gap_ms(instants, cut_ns, back_ns)
+        record_property("longest_command_gap_ms", round(gap, 1))
+        assert gap < WATCHDOG_MS, f"{gap:.0f} ms without a drive command during the cut"
         assert probe.wait_for(lambda: (t := probe.latest_truth()) is not None and t.stamp_ns > back_ns, 30)
         truth = probe.latest_truth()
         assert truth is not None
