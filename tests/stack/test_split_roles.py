@@ -186,7 +186,7 @@ def archive_matches_robot(client: httpx.Client, probe: Probe) -> bool:
     )
 
 
-def test_a_robot_without_the_fleet_keeps_going_and_the_archive_catches_up(split, record_property) -> None:
+def test_a_robot_without_the_fleet_keeps_going_and_the_archive_catches_up(split) -> None:
     stack, probe = split
     host = stack.hosts[0]
 
@@ -219,7 +219,6 @@ def test_a_robot_without_the_fleet_keeps_going_and_the_archive_catches_up(split,
             instants = commands()
         # On the robot's side the planner drove on: never a gap the watchdog would stop.
         gap = longest_gap_ms(instants, cut_ns, back_ns)
-        record_property("longest_command_gap_ms", round(gap, 1))
         assert gap < WATCHDOG_MS, f"{gap:.0f} ms without a drive command during the cut"
         assert probe.wait_for(lambda: (t := probe.latest_truth()) is not None and t.stamp_ns > back_ns, 30)
         truth = probe.latest_truth()
