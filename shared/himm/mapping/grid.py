@@ -14,11 +14,15 @@ of the same rule.
 Change tracking: :meth:`HistogramGrid.checkpoint` returns a point in the grid's
 history; :meth:`HistogramGrid.changes_since` returns every cell changed after it, as
 (cells, values). A replica that applies those deltas in order with
-:meth:`HistogramGrid.apply_delta` holds an identical grid (CVs and known cells).
+:meth:`HistogramGrid.apply_delta` holds an identical grid (CVs and known cells). A
+journal of the tiles changed in each epoch makes both :meth:`~HistogramGrid.changes_since`
+and :meth:`~HistogramGrid.changed_tiles_since` (what the archive writes a version from)
+cost the change, not the map.
 """
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -30,6 +34,7 @@ from himm.mapping.certainty import MAX_COORDINATE, PERMANENT_CV, HimmParams
 
 FloatArray = npt.NDArray[np.float64]
 CellArray = npt.NDArray[np.int32]  # shape (n, 2): columns ix, iy
+TileArray = npt.NDArray[np.int64]  # shape (n, 2): columns tx, ty
 ValueArray = npt.NDArray[np.uint8]
 
 #: Largest span of the tile directory per axis, in tiles (64 cells each): 8192 tiles
@@ -209,11 +214,13 @@ class HistogramGrid:
     def increment(self, ix: int, iy: int) -> int:
         """Increment one cell by I+ (with the GRO if on); returns its new CV."""
         slot = self._tile_for_cell(ix, iy)
+        self._journal_room()
         return int(kernels.increment_cell(self._index, self._cells, self._stamps, self._params, slot, ix, iy))
 
     def decrement(self, ix: int, iy: int) -> int:
         """Decrement one cell by I- (floor 0); returns its new CV."""
         slot = self._tile_for_cell(ix, iy)
+        self._journal_room()
         return int(kernels.decrement_cell(self._index, self._cells, self._stamps, self._params, slot, ix, iy))
 
     def cv(self, ix: int, iy: int) -> int:
@@ -317,10 +324,35 @@ class HistogramGrid:
         return point
 
     def changes_since(self, point: int) -> tuple[CellArray, ValueArray]:
-        """Cells changed (CV, or first observed) after ``point``, with their current CVs."""
+        """Cells changed (CV, or first observed) after ``point``, with their current CVs.
+
+        Costs the tiles changed since ``point``, whatever the map's size (the tile journal)."""
+        self._check_point(point)
+        return kernels.collect_changes(point, self._index, self._cells, self._stamps)
+
+    def changed_tiles_since(self, point: int) -> TileArray:
+        """Tiles (tx, ty) with a cell changed after ``point``, as int64[n, 2] (a tile covers
+        cells ``tx * 64 .. tx * 64 + 63`` and likewise in y); costs the change, not the map."""
+        self._check_point(point)
+        slots = kernels.changed_slots(point, self._index)
+        return self._table()[slots, : kernels.T_Y + 1].copy()
+
+    def tile_states(self, tx: int, ty: int) -> ValueArray | None:
+        """A copy of tile (tx, ty)'s states (uint8[64, 64], row = ly, column = lx; 0 unknown,
+        CV + 1 known), or None if the grid never created it."""
+        slot = self._slot(tx, ty)
+        return self._cells[slot].copy() if slot >= 0 else None
+
+    def tiles(self) -> Iterator[tuple[int, int, ValueArray]]:
+        """Every tile holding a known cell as (tx, ty, states copy), in slot order."""
+        n = self.tile_count
+        table = self._table()
+        for slot in np.nonzero(self._cells[:n].reshape(n, -1).any(axis=1))[0]:
+            yield int(table[slot, kernels.T_X]), int(table[slot, kernels.T_Y]), self._cells[slot].copy()
+
+    def _check_point(self, point: int) -> None:
         if not 0 <= point < self._epoch:
             raise ValueError(f"unknown checkpoint {point}; the newest is {self._epoch - 1}")
-        return kernels.collect_changes(point, self._index, self._cells, self._stamps)
 
     def apply_delta(self, cells: npt.ArrayLike, values: npt.ArrayLike) -> None:
         """Set the given cells to the given CVs and mark them known (a replica's update)."""
@@ -383,7 +415,28 @@ class HistogramGrid:
 
     def _table(self) -> npt.NDArray[np.int64]:
         """The tile table, a view of the index: ``[slot]`` -> (tx, ty, newest stamp)."""
-        return self._index[int(self._index[kernels.I_TABLE]) :].reshape(-1, kernels.TABLE_WORDS)
+        index = self._index
+        return index[int(index[kernels.I_TABLE]) : int(index[kernels.I_JOURNAL])].reshape(
+            -1, kernels.TABLE_WORDS
+        )
+
+    def _journal(self) -> npt.NDArray[np.int64]:
+        """The journal's entries in use, a view of the index: ``[k]`` -> (slot, epoch)."""
+        index = self._index
+        start = int(index[kernels.I_JOURNAL])
+        return index[start : start + kernels.JOURNAL_WORDS * int(index[kernels.I_JLEN])].reshape(
+            -1, kernels.JOURNAL_WORDS
+        )
+
+    def _journal_room(self) -> None:
+        """Make room in the journal for an entry per tile of the pool (what one kernel call
+        may add): drop superseded entries, and if that is not enough, a bigger journal."""
+        capacity = self._cells.shape[0]
+        if kernels.journal_has_room(self._index, capacity):
+            return
+        kernels.compact_journal(self._index)
+        if not kernels.journal_has_room(self._index, capacity):
+            self._rebuild_index(self._directory(), self._table())
 
     def _tile_for_cell(self, ix: int, iy: int) -> int:
         tx, ty = ix >> kernels.TILE_SHIFT, iy >> kernels.TILE_SHIFT
@@ -416,9 +469,20 @@ class HistogramGrid:
                 ]
         return out
 
+    def _rebuild_index(self, directory: npt.NDArray[np.int64], table: npt.NDArray[np.int64]) -> None:
+        """A new index with this directory and table, the origin kept unless the caller
+        moved it, and the journal's entries (with fresh room)."""
+        ox, oy = int(self._index[kernels.I_OX]), int(self._index[kernels.I_OY])
+        self._index = kernels.index_of(
+            self._epoch, self.tile_count, (ox, oy), directory, table, self._journal().copy()
+        )
+
     def _make_room(self, status: int) -> bool:
         """Grow the directory or the tile pool for the tiles in the index's box
-        (``I_BOX``); False if the map would grow too large."""
+        (``I_BOX``), or make room in the journal; False if the map would grow too large."""
+        if status == kernels.NEED_JOURNAL:
+            self._journal_room()
+            return True
         if status == kernels.NEED_TILES:
             self._grow_pool()
             return True
@@ -436,7 +500,9 @@ class HistogramGrid:
         lo_y, hi_y = _with_margin(lo_y, hi_y, oy, oy + h - 1, max(4, h // 2))
         grown = np.full((hi_y - lo_y + 1, hi_x - lo_x + 1), -1, dtype=np.int64)
         grown[oy - lo_y : oy - lo_y + h, ox - lo_x : ox - lo_x + w] = directory
-        self._index = kernels.index_of(self._epoch, self.tile_count, (lo_x, lo_y), grown, self._table())
+        self._index = kernels.index_of(
+            self._epoch, self.tile_count, (lo_x, lo_y), grown, self._table(), self._journal().copy()
+        )
         return True
 
     def _grow_pool(self) -> None:
@@ -450,8 +516,7 @@ class HistogramGrid:
 
         self._cells = grown(self._cells)
         self._stamps = grown(self._stamps)
-        ox, oy = int(self._index[kernels.I_OX]), int(self._index[kernels.I_OY])
-        self._index = kernels.index_of(self._epoch, n, (ox, oy), self._directory(), grown(self._table()))
+        self._rebuild_index(self._directory().copy(), grown(self._table()))
 
 
 def _with_margin(lo: int, hi: int, old_lo: int, old_hi: int, margin: int) -> tuple[int, int]:

@@ -12,7 +12,10 @@ Storage layout, shared with :mod:`himm.mapping.grid`:
   origin and size, where the tile table starts, the box a reading needs), then the tile
   directory (``index[HEADER + jy * width + jx]`` is the slot of tile
   ``(origin_x + jx, origin_y + jy)``, or -1), then the tile table (three words per slot:
-  tx, ty, and the newest stamp in the tile); :func:`index_of` builds one;
+  tx, ty, and the newest stamp in the tile), then the tile journal (two words per entry:
+  slot, epoch): a slot is appended the first time its tile changes in an epoch, so the
+  tiles changed after a checkpoint are the journal's tail (:func:`changed_slots`) and
+  finding them costs the change, not the map; :func:`index_of` builds one;
 * ``params`` (float64, ``P_*`` below) holds the rule's parameters, integers included.
 
 The batch kernel stops *before* a reading that needs a tile it cannot create (pool
@@ -38,6 +41,8 @@ NEED_DIRECTORY = 1
 NEED_TILES = 2
 #: The four reading arrays differ in length (nothing applied).
 BAD_SHAPES = 3
+#: The tile journal may not have room for this call (nothing applied): compact or grow it.
+NEED_JOURNAL = 4
 
 # The rule's parameters, in one float64 array (integers are exact in float64).
 P_CELL = 0
@@ -59,29 +64,60 @@ I_WIDTH = 4  #: directory columns
 I_HEIGHT = 5  #: directory rows
 I_TABLE = 6  #: where the tile table starts
 I_BOX = 7  #: 4 words: tx_lo, ty_lo, tx_hi, ty_hi a reading needs (after NEED_*)
-HEADER = 12
+I_JOURNAL = 11  #: where the tile journal starts
+I_JLEN = 12  #: journal entries in use
+I_JCAP = 13  #: journal entries it has room for
+HEADER = 16
 #: Words per tile-table entry: tx, ty, newest stamp.
 T_X = 0
 T_Y = 1
 T_STAMP = 2
 TABLE_WORDS = 3
+#: Words per journal entry: slot, epoch.
+J_SLOT = 0
+J_EPOCH = 1
+JOURNAL_WORDS = 2
 
 
 def index_of(
-    epoch: int, n_tiles: int, origin: tuple[int, int], directory: np.ndarray, table: np.ndarray
+    epoch: int,
+    n_tiles: int,
+    origin: tuple[int, int],
+    directory: np.ndarray,
+    table: np.ndarray,
+    journal: np.ndarray | None = None,
 ) -> np.ndarray:
-    """A fresh index: the header, ``directory`` (int64[h, w]) and ``table`` (int64[capacity, 3])."""
+    """A fresh index: the header, ``directory`` (int64[h, w]), ``table`` (int64[capacity, 3])
+    and the journal's entries (int64[n, 2], oldest first), with room for
+    :func:`journal_room` entries."""
     h, w = directory.shape
-    index = np.empty(HEADER + h * w + table.size, dtype=np.int64)
-    index[:HEADER] = 0
+    entries = journal if journal is not None else np.zeros((0, JOURNAL_WORDS), dtype=np.int64)
+    cap = journal_room(table.shape[0]) + entries.shape[0]
+    start = HEADER + h * w + table.size
+    index = np.zeros(start + cap * JOURNAL_WORDS, dtype=np.int64)
     index[I_EPOCH] = epoch
     index[I_TILES] = n_tiles
     index[I_OX], index[I_OY] = origin
     index[I_WIDTH], index[I_HEIGHT] = w, h
     index[I_TABLE] = HEADER + h * w
     index[HEADER : HEADER + h * w] = directory.ravel()
-    index[HEADER + h * w :] = table.ravel()
+    index[HEADER + h * w : start] = table.ravel()
+    index[I_JOURNAL] = start
+    index[I_JLEN] = entries.shape[0]
+    index[I_JCAP] = cap
+    index[start : start + entries.size] = entries.ravel()
     return index
+
+
+def journal_room(capacity: int) -> int:
+    """Free journal entries an index for a pool of ``capacity`` tiles gets: an epoch adds
+    at most one entry per tile, and twice that more keeps compaction rare (amortised O(1))."""
+    return 2 * capacity + 64
+
+
+def journal_has_room(index: np.ndarray, capacity: int) -> bool:
+    """Whether a kernel call can append an entry for every one of ``capacity`` tiles."""
+    return bool(index[I_JCAP] - index[I_JLEN] >= capacity)
 
 
 @njit(cache=True, inline="always")
@@ -128,12 +164,25 @@ def ensure_tile(index, capacity, tx, ty):
 
 
 @njit(cache=True, inline="always")
+def _mark_tile(index, slot, epoch):
+    """Stamp tile ``slot`` changed in ``epoch``; journal it the first time in that epoch
+    (the caller made room: see :func:`journal_has_room`)."""
+    at = index[I_TABLE] + TABLE_WORDS * slot + T_STAMP
+    if index[at] != epoch:
+        index[at] = epoch
+        j = index[I_JOURNAL] + JOURNAL_WORDS * index[I_JLEN]
+        index[j + J_SLOT] = slot
+        index[j + J_EPOCH] = epoch
+        index[I_JLEN] += 1
+
+
+@njit(cache=True, inline="always")
 def _set_state(index, cells, stamps, slot, ly, lx, state):
     if cells[slot, ly, lx] != state:
         epoch = index[I_EPOCH]
         cells[slot, ly, lx] = state
         stamps[slot, ly, lx] = epoch
-        index[index[I_TABLE] + TABLE_WORDS * slot + T_STAMP] = epoch
+        _mark_tile(index, slot, epoch)
 
 
 @njit(cache=True, inline="always")
@@ -244,13 +293,14 @@ def apply_readings(xs, ys, thetas, ranges, start, params, index, cells, stamps):
     # A state above ``keep`` drops by I- on the axis, any other becomes 1 (CV 0, known).
     keep = i_minus + 1
     epoch = index[I_EPOCH]
-    table = index[I_TABLE]
     capacity = cells.shape[0]
     flat = cells.reshape(-1)
     flat_stamps = stamps.reshape(-1)
     n = xs.shape[0]
     if ys.shape[0] != n or thetas.shape[0] != n or ranges.shape[0] != n:
         return BAD_SHAPES, start, 0, 0
+    if index[I_JCAP] - index[I_JLEN] < capacity:
+        return NEED_JOURNAL, start, 0, 0
     applied = 0
     rejected = 0
     ok_tx_lo, ok_tx_hi, ok_ty_lo, ok_ty_hi = 1, 0, 1, 0  # no tile checked yet
@@ -327,7 +377,7 @@ def apply_readings(xs, ys, thetas, ranges, start, params, index, cells, stamps):
                 if state != new_state:
                     flat[k] = new_state
                     flat_stamps[k] = epoch
-                    index[table + TABLE_WORDS * slot + T_STAMP] = epoch
+                    _mark_tile(index, slot, epoch)
                 k += k_major
                 err -= n_minor
                 if err < 0:
@@ -342,7 +392,7 @@ def apply_readings(xs, ys, thetas, ranges, start, params, index, cells, stamps):
                 if state != new_state:
                     flat[k] = new_state
                     flat_stamps[k] = epoch
-                    index[table + TABLE_WORDS * slot + T_STAMP] = epoch
+                    _mark_tile(index, slot, epoch)
                 k += k_major
                 l_major += s_major
                 err -= n_minor
@@ -374,7 +424,7 @@ def apply_readings(xs, ys, thetas, ranges, start, params, index, cells, stamps):
             if state != new_state:
                 flat[k] = new_state
                 flat_stamps[k] = epoch
-                index[table + TABLE_WORDS * slot + T_STAMP] = epoch
+                _mark_tile(index, slot, epoch)
         applied += 1
     return DONE, n, applied, rejected
 
@@ -387,6 +437,8 @@ def set_cells(cell_xy, values, start, index, cells, stamps):
     """
     n = cell_xy.shape[0]
     capacity = cells.shape[0]
+    if index[I_JCAP] - index[I_JLEN] < capacity:
+        return NEED_JOURNAL, start
     for k in range(start, n):
         ix = cell_xy[k, 0]
         iy = cell_xy[k, 1]
@@ -404,33 +456,77 @@ def set_cells(cell_xy, values, start, index, cells, stamps):
 
 
 @njit(cache=True)
+def changed_slots(since, index):
+    """Slots of the tiles changed after epoch ``since``, ascending: the journal's entries
+    newer than ``since`` that are their tile's newest (binary search, then the tail)."""
+    start = index[I_JOURNAL]
+    table = index[I_TABLE]
+    lo = 0
+    hi = index[I_JLEN]
+    while lo < hi:  # first entry with an epoch after `since` (epochs never decrease)
+        mid = (lo + hi) >> 1
+        if index[start + JOURNAL_WORDS * mid + J_EPOCH] > since:
+            hi = mid
+        else:
+            lo = mid + 1
+    out = np.empty(index[I_JLEN] - lo, dtype=np.int64)
+    n = 0
+    for k in range(lo, index[I_JLEN]):
+        slot = index[start + JOURNAL_WORDS * k + J_SLOT]
+        if index[table + TABLE_WORDS * slot + T_STAMP] == index[start + JOURNAL_WORDS * k + J_EPOCH]:
+            out[n] = slot
+            n += 1
+    return np.sort(out[:n])
+
+
+@njit(cache=True)
+def compact_journal(index):
+    """Drop the journal entries a newer one of the same tile supersedes (in place, order
+    kept); the entries left (at most one per tile)."""
+    start = index[I_JOURNAL]
+    table = index[I_TABLE]
+    n = 0
+    for k in range(index[I_JLEN]):
+        at = start + JOURNAL_WORDS * k
+        slot = index[at + J_SLOT]
+        epoch = index[at + J_EPOCH]
+        if index[table + TABLE_WORDS * slot + T_STAMP] == epoch:
+            to = start + JOURNAL_WORDS * n
+            index[to + J_SLOT] = slot
+            index[to + J_EPOCH] = epoch
+            n += 1
+    index[I_JLEN] = n
+    return n
+
+
+@njit(cache=True)
 def collect_changes(since, index, cells, stamps):
-    """Cells whose stamp is newer than ``since``: ``(cell_xy int32[n, 2], cv uint8[n])``."""
-    n_tiles = index[I_TILES]
+    """Cells whose stamp is newer than ``since``: ``(cell_xy int32[n, 2], cv uint8[n])``.
+
+    Only the tiles the journal names are read: the cost follows the change, not the map."""
+    slots = changed_slots(since, index)
     table = index[I_TABLE]
     total = 0
-    for slot in range(n_tiles):
-        if index[table + TABLE_WORDS * slot + T_STAMP] > since:
-            for ly in range(TILE):
-                for lx in range(TILE):
-                    if stamps[slot, ly, lx] > since:
-                        total += 1
+    for slot in slots:
+        for ly in range(TILE):
+            for lx in range(TILE):
+                if stamps[slot, ly, lx] > since:
+                    total += 1
     out_xy = np.empty((total, 2), dtype=np.int32)
     out_cv = np.empty(total, dtype=np.uint8)
     k = 0
-    for slot in range(n_tiles):
+    for slot in slots:
         entry = table + TABLE_WORDS * slot
-        if index[entry + T_STAMP] > since:
-            bx = index[entry + T_X] << TILE_SHIFT
-            by = index[entry + T_Y] << TILE_SHIFT
-            for ly in range(TILE):
-                for lx in range(TILE):
-                    if stamps[slot, ly, lx] > since:
-                        state = cells[slot, ly, lx]
-                        out_xy[k, 0] = bx + lx
-                        out_xy[k, 1] = by + ly
-                        out_cv[k] = state - 1 if state > 0 else 0
-                        k += 1
+        bx = index[entry + T_X] << TILE_SHIFT
+        by = index[entry + T_Y] << TILE_SHIFT
+        for ly in range(TILE):
+            for lx in range(TILE):
+                if stamps[slot, ly, lx] > since:
+                    state = cells[slot, ly, lx]
+                    out_xy[k, 0] = bx + lx
+                    out_xy[k, 1] = by + ly
+                    out_cv[k] = state - 1 if state > 0 else 0
+                    k += 1
     return out_xy, out_cv
 
 

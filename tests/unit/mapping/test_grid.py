@@ -313,3 +313,73 @@ def test_tile_borders_are_crossed_like_anywhere_else() -> None:
         ref.apply(x, y, theta, np.full(4, 1.2))
     assert grid_cells(grid) == reference_cells(ref)
     assert grid.tile_count >= 4
+
+
+def brute_force_changes(grid: HistogramGrid, point: int) -> dict[tuple[int, int], int]:
+    """Every cell whose stamp is newer than ``point``, found by reading every tile."""
+    out: dict[tuple[int, int], int] = {}
+    table = grid._table()
+    for slot in range(grid.tile_count):
+        tx, ty = int(table[slot, 0]), int(table[slot, 1])
+        for ly, lx in zip(*np.nonzero(grid._stamps[slot] > point), strict=True):
+            state = int(grid._cells[slot, ly, lx])
+            out[(tx * TILE + int(lx), ty * TILE + int(ly))] = state - 1 if state > 0 else 0
+    return out
+
+
+# A batch of readings, or a delta of cells (the replica's path), between checkpoints.
+steps = st.lists(
+    st.one_of(
+        st.lists(st.tuples(coords, coords, angles, ranges), min_size=1, max_size=30),
+        st.lists(
+            st.tuples(st.integers(-300, 300), st.integers(-300, 300), st.integers(0, 15)),
+            min_size=1,
+            max_size=30,
+        ),
+    ),
+    min_size=1,
+    max_size=12,
+)
+
+
+@settings(max_examples=120, deadline=None)
+@given(steps, st.data())
+def test_changes_since_any_checkpoint_equals_a_scan_of_every_tile(
+    step_list: list, data: st.DataObject
+) -> None:
+    # initial_tiles=1: the pool and the directory grow, and the journal is compacted and
+    # rebuilt, while checkpoints are held.
+    grid = HistogramGrid(initial_tiles=1)
+    points = [grid.checkpoint()]
+    for step in step_list:
+        if len(step[0]) == 4:
+            x, y, t, r = (np.array(c, dtype=np.float64) for c in zip(*step, strict=True))
+            grid.apply(x, y, t, r)
+        else:
+            grid.apply_delta([(ix, iy) for ix, iy, _ in step], [v for _, _, v in step])
+        points.append(grid.checkpoint())
+    for point in data.draw(st.lists(st.sampled_from(points), min_size=1, max_size=4)):
+        cells, values = grid.changes_since(point)
+        got = {(int(ix), int(iy)): int(v) for (ix, iy), v in zip(cells, values, strict=True)}
+        assert len(got) == len(cells)  # no cell twice
+        expected = brute_force_changes(grid, point)
+        assert got == expected
+        tiles = {(int(tx), int(ty)) for tx, ty in grid.changed_tiles_since(point)}
+        assert tiles == {(ix >> 6, iy >> 6) for ix, iy in expected}
+
+
+def test_changed_tiles_since_costs_the_journal_not_the_map() -> None:
+    grid = HistogramGrid()
+    grid.apply_delta([(tx * TILE, 0) for tx in range(200)], [1] * 200)
+    point = grid.checkpoint()
+    grid.apply_delta([(5 * TILE + 3, 7)], [9])
+    assert grid.changed_tiles_since(point).tolist() == [[5, 0]]
+    assert grid._journal().shape[0] <= 201
+    for _ in range(2000):  # many epochs touching one tile: the journal stays bounded
+        grid.increment(5 * TILE, 1)
+        grid.checkpoint()
+    assert grid._journal().shape[0] <= 3 * 200 + 200
+    assert grid.changed_tiles_since(point).tolist() == [[5, 0]]
+    states = grid.tile_states(5, 0)
+    assert states is not None and states[7, 3] == 10
+    assert {(tx, ty) for tx, ty, _ in grid.tiles()} == {(tx, 0) for tx in range(200)}
