@@ -1,10 +1,10 @@
 """The PostgreSQL archive's schema, its versioned migrations, and the advisory locks its processes share.
 
-The tables are SQLite's (:mod:`.schema`, schema 2) in PostgreSQL's types: ``bigint``
+The tables are SQLite's (:mod:`.schema`, schema 3) in PostgreSQL's types: ``bigint``
 nanoseconds and seq (a uint64 as two's complement, as in SQLite), ``bytea`` hashes and
 blobs, and foreign keys SQLite does without: a tile row cannot name a blob that is not
-there, nor a version that is not there, so a bug or a race in the archive fails a write
-instead of losing a tile.
+there, so a bug or a race in the archive fails a write instead of losing a tile (a tile
+row holds a run of versions since migration 2, and may outlive the version that began it).
 
 **Migrations** are numbered; ``schema_version`` holds one row per migration applied
 (its number, what it did, when). :func:`migrate` applies the missing ones in order,
@@ -105,6 +105,20 @@ MIGRATIONS: tuple[Migration, ...] = (
                 id integer PRIMARY KEY,
                 stamp_ns bigint NOT NULL
             )""",
+        ),
+    ),
+    Migration(
+        2,
+        "a tile row per run of versions (first_version, until_version): SQLite schema 3",
+        (
+            # a run outlives the version that began it (a pruned version): no key to it
+            "ALTER TABLE tiles DROP CONSTRAINT tiles_map_id_version_fkey",
+            "ALTER TABLE tiles DROP CONSTRAINT tiles_pkey",
+            "ALTER TABLE tiles RENAME COLUMN version TO first_version",
+            "ALTER TABLE tiles ADD COLUMN until_version integer",
+            "UPDATE tiles t SET until_version = t.first_version + 1 FROM maps m "
+            "WHERE m.map_id = t.map_id AND t.first_version <> m.current_version",
+            "ALTER TABLE tiles ADD PRIMARY KEY (map_id, ty, tx, first_version)",
         ),
     ),
 )

@@ -43,6 +43,7 @@ import logging
 import threading
 import time
 import uuid
+import zlib
 from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 from dataclasses import replace
@@ -51,21 +52,25 @@ import psycopg
 from psycopg_pool import ConnectionPool
 
 from himm.export.raster import MapRaster
+from himm.mapping.grid import CellBounds
 from himm_services.archive.backends import redact_url
 from himm_services.archive.cache import ByteLRU
-from himm_services.archive.encoding import DamagedVersion, decode_version, from_i64, hash_tiles, to_i64
+from himm_services.archive.encoding import VersionPlan, to_i64
 from himm_services.archive.pg_schema import MIGRATIONS, Migration, SchemaTooNew, advisory_key, migrate
 from himm_services.archive.storage import (
-    MAP_FROM,
+    UNHELD_TILES,
     VERSION_COLUMNS,
-    MapConflict,
-    MapDeleted,
     NewVersion,
     RobotRecord,
     SqlReads,
     StorageError,
     VersionRecord,
+    check_map,
+    decode_loaded,
     new_version_record,
+    plan_write,
+    previous_version,
+    tiles_query,
     version_record,
 )
 
@@ -234,61 +239,69 @@ class PostgresRepository(SqlReads):
         durable when it returns; None, and nothing written, when its cells equal the
         current version's or its seq is not newer (another archive wrote it first)."""
         now = now_ns if now_ns is not None else time.time_ns()
-        hashed = hash_tiles(new.raster)
-        if self._superseded(new, hashed.content):
-            return None  # found before compressing anything
-        compressed = hashed.compressed()
-        record = new_version_record(new, now, hashed)
-        box, r = record.bounds, record
+        given = new.as_tiles()
         with self._write() as conn:
             conn.execute("SELECT pg_advisory_xact_lock(%s)", (_map_lock(new.map_id),))
-            version = self._next_version(conn, new, hashed.content, now)
-            if version is None:
+            found = self._map_state(conn, new)
+            if found is False:
                 return None
+            current = found or None
+            previous = previous_version(current)
+            plan = plan_write(
+                given,
+                previous,
+                lambda keys: self._current_rows(conn, new.map_id, keys),
+                lambda hashes: self._blob_states(conn, hashes),
+            )
+            if plan.same_as(previous):
+                return None
+            version = 1 if current is None else current.version + 1
+            record = replace(new_version_record(new, now, plan), version=version)
+            self._save_map(conn, new, version, now)
+            r, box = record, record.bounds
             conn.execute(
                 _INSERT_VERSION,
                 (r.map_id, version, now, to_i64(r.seq), r.stamp_ns, box.ix0, box.iy0, box.ix1, box.iy1)
-                + (r.known_cells, r.occupied_cells, r.tiles, r.digest, hashed.content),
+                + (r.known_cells, r.occupied_cells, r.tiles, r.digest, plan.content),
             )
-            conn.execute("SELECT pg_advisory_xact_lock_shared(%s)", (_BLOBS_LOCK,))
-            keys = sorted(compressed)  # one order for every writer: no deadlock on a shared new blob
-            rows = conn.execute("SELECT hash FROM blobs WHERE hash = ANY(%s)", (keys,)).fetchall()
-            stored = {bytes(row[0]) for row in rows}
+            self._store_blobs(conn, plan)
             with conn.cursor() as cur:
-                cur.executemany(
-                    "INSERT INTO blobs (hash, data) VALUES (%s, %s) ON CONFLICT (hash) DO NOTHING",
-                    [(key, compressed[key]) for key in keys if key not in stored],
-                )
-                with cur.copy("COPY tiles (map_id, version, tx, ty, blob_hash) FROM STDIN") as copy:
-                    for tx, ty, key in hashed.placed:
-                        copy.write_row((new.map_id, version, tx, ty, key))
+                if plan.close:
+                    cur.executemany(
+                        "UPDATE tiles SET until_version = %s "
+                        "WHERE map_id = %s AND ty = %s AND tx = %s AND until_version IS NULL",
+                        [(version, new.map_id, ty, tx) for tx, ty in plan.close],
+                    )
+                with cur.copy("COPY tiles (map_id, tx, ty, first_version, blob_hash) FROM STDIN") as copy:
+                    for tx, ty, key in plan.insert:
+                        copy.write_row((new.map_id, tx, ty, version, key))
             conn.execute(_TOUCH_ROBOT, (new.robot_id, now, now))
-        return replace(record, version=version)
-
-    def _superseded(self, new: NewVersion, content: bytes) -> bool:
-        """Whether the map's current version (if the map is ``new``'s) already has this
-        content or a seq at least ``new``'s: then there is nothing to write."""
-        with self._read() as conn:
-            row = conn.execute(
-                f"SELECT v.content, v.seq FROM {MAP_FROM} WHERE m.map_id = %s AND m.deleted_ns IS NULL "
-                "AND m.robot_id = %s AND m.cell_size_m = %s",
-                (new.map_id, new.robot_id, new.raster.cell_size),
-            ).fetchone()
-        return row is not None and (bytes(row[0]) == content or from_i64(int(row[1])) >= new.seq)
+        return record
 
     @staticmethod
-    def _next_version(conn: psycopg.Connection, new: NewVersion, content: bytes, now: int) -> int | None:
-        """Under the map's lock: the number of ``new``'s version, with the map's row created
-        or updated; None (nothing to write) when the current version has ``content`` or a
-        seq at least ``new.seq``."""
-        cell_size = new.raster.cell_size
+    def _map_state(conn: psycopg.Connection, new: NewVersion) -> VersionRecord | None | bool:
+        """Under the map's lock: its current version (None for a new map), or False when
+        that version's seq is at least ``new.seq`` (another archive wrote it first).
+        Raises MapDeleted, or MapConflict if the map is another robot's or cell size's."""
         row = conn.execute(
-            "SELECT m.robot_id, m.cell_size_m, m.current_version, m.deleted_ns, v.content, v.seq FROM maps m "
-            "LEFT JOIN versions v ON v.map_id = m.map_id AND v.version = m.current_version "
-            "WHERE m.map_id = %s",
+            "SELECT robot_id, cell_size_m, current_version, deleted_ns FROM maps WHERE map_id = %s",
             (new.map_id,),
         ).fetchone()
         if row is None:
+            return None
+        check_map(new, row[0], float(row[1]), row[3])
+        got = conn.execute(
+            f"SELECT {VERSION_COLUMNS} FROM versions WHERE map_id = %s AND version = %s",
+            (new.map_id, int(row[2])),
+        ).fetchone()
+        if got is None:
+            raise StorageError(f"map {new.map_id}: its current version {row[2]} is missing")
+        record = version_record(got)
+        return False if record.seq >= new.seq else record
+
+    @staticmethod
+    def _save_map(conn: psycopg.Connection, new: NewVersion, version: int, now: int) -> None:
+        if version == 1:
             conn.execute(
                 "INSERT INTO maps (map_id, robot_id, mapper_map_id, frame_id, cell_size_m, created_ns, "
                 "updated_ns, current_version) VALUES (%s, %s, %s, %s, %s, %s, %s, 1)",
@@ -297,30 +310,62 @@ class PostgresRepository(SqlReads):
                     new.robot_id,
                     new.mapper_map_id or new.map_id,
                     new.frame_id,
-                    cell_size,
+                    new.cell_size,
                     now,
                     now,
                 ),
             )
-            return 1
-        if row[3] is not None:
-            raise MapDeleted(f"map {new.map_id} was deleted")
-        if row[0] != new.robot_id or float(row[1]) != cell_size:
-            raise MapConflict(
-                f"map {new.map_id} belongs to robot {row[0]} with {row[1]} m cells, "
-                f"not to {new.robot_id} with {cell_size} m cells"
+        else:
+            conn.execute(
+                "UPDATE maps SET updated_ns = %s, current_version = %s WHERE map_id = %s",
+                (now, version, new.map_id),
             )
-        if row[4] is not None and (bytes(row[4]) == content or from_i64(int(row[5])) >= new.seq):
-            return None
-        version = int(row[2]) + 1
-        conn.execute(
-            "UPDATE maps SET updated_ns = %s, current_version = %s WHERE map_id = %s",
-            (now, version, new.map_id),
-        )
-        return version
+
+    @staticmethod
+    def _current_rows(
+        conn: psycopg.Connection, map_id: str, keys: Iterable[tuple[int, int]] | None
+    ) -> dict[tuple[int, int], bytes]:
+        """The map's current tile rows, (tx, ty) -> hash: all, or those at ``keys``."""
+        query = "SELECT tx, ty, blob_hash FROM tiles WHERE map_id = %s AND until_version IS NULL"
+        if keys is None:
+            rows = conn.execute(query, (map_id,)).fetchall()
+        else:
+            wanted = list(keys)
+            rows = conn.execute(
+                query + " AND (tx, ty) IN (SELECT * FROM unnest(%s::integer[], %s::integer[]))",
+                (map_id, [tx for tx, _ in wanted], [ty for _, ty in wanted]),
+            ).fetchall()
+        return {(int(r[0]), int(r[1])): bytes(r[2]) for r in rows}
+
+    def _blob_states(self, conn: psycopg.Connection, hashes: set[bytes]) -> dict[bytes, bytes]:
+        """The decoded states of these blobs (from the tile cache where it has them)."""
+        out = {h: raw for h in hashes if (raw := self.tile_cache.get(h))}
+        missing = sorted(hashes - out.keys())
+        if missing:
+            for h, data in conn.execute("SELECT hash, data FROM blobs WHERE hash = ANY(%s)", (missing,)):
+                out[bytes(h)] = zlib.decompress(data)
+        return out
+
+    @staticmethod
+    def _store_blobs(conn: psycopg.Connection, plan: VersionPlan) -> None:
+        """Store the plan's new blobs not stored yet (compressing only those), holding the
+        blobs lock shared so no orphan deletion runs meanwhile."""
+        conn.execute("SELECT pg_advisory_xact_lock_shared(%s)", (_BLOBS_LOCK,))
+        keys = sorted(plan.raw)  # one order for every writer: no deadlock on a shared new blob
+        if not keys:
+            return
+        stored = {bytes(r[0]) for r in conn.execute("SELECT hash FROM blobs WHERE hash = ANY(%s)", (keys,))}
+        compressed = plan.compressed(k for k in keys if k not in stored)
+        with conn.cursor() as cur:
+            cur.executemany(
+                "INSERT INTO blobs (hash, data) VALUES (%s, %s) ON CONFLICT (hash) DO NOTHING",
+                [(key, compressed[key]) for key in keys if key in compressed],
+            )
 
     # ------------------------------------------------------------------ reads (and SqlReads)
-    def load_raster(self, map_id: str, version: int) -> tuple[VersionRecord, MapRaster] | None:
+    def load_raster(
+        self, map_id: str, version: int, box: CellBounds | None = None
+    ) -> tuple[VersionRecord, MapRaster] | None:
         with self._read() as conn:
             row = conn.execute(
                 f"SELECT {VERSION_COLUMNS}, (SELECT cell_size_m FROM maps WHERE map_id = %s) "
@@ -329,13 +374,12 @@ class PostgresRepository(SqlReads):
             ).fetchone()
             if row is None:
                 return None
-            tile_rows = [
-                (int(r[0]), int(r[1]), bytes(r[2]))
-                for r in conn.execute(
-                    "SELECT tx, ty, blob_hash FROM tiles WHERE map_id = %s AND version = %s",
-                    (map_id, version),
-                )
-            ]
+            query, args = tiles_query(map_id, version, box)
+            tile_rows = (
+                [(int(r[0]), int(r[1]), bytes(r[2])) for r in conn.execute(self._sql(query), args)]
+                if query
+                else []
+            )
             hashes = {h for _, _, h in tile_rows}
             cached = {h: raw for h in hashes if (raw := self.tile_cache.get(h))}
             missing = sorted(hashes - cached.keys())
@@ -348,20 +392,7 @@ class PostgresRepository(SqlReads):
                 else []
             )
         record = version_record(row[:13])
-        try:
-            raster = decode_version(
-                tile_rows,
-                stored,
-                cached,
-                self.tile_cache,
-                tiles=record.tiles,
-                digest_value=record.digest,
-                bounds=record.bounds,
-                cell_size=float(row[13]),
-            )
-        except DamagedVersion as exc:
-            raise StorageError(f"map {map_id} version {version}: {exc}") from exc
-        return record, raster
+        return record, decode_loaded(record, tile_rows, stored, cached, self.tile_cache, float(row[13]), box)
 
     # ------------------------------------------------------------------ deletes
     def delete_map(self, map_id: str, now_ns: int | None = None) -> bool:
@@ -543,15 +574,16 @@ class PostgresRepository(SqlReads):
             ]
             if not gone:
                 return []
-            hashes = [
-                bytes(r[0])
-                for r in conn.execute(
-                    "SELECT DISTINCT blob_hash FROM tiles WHERE map_id = %s AND version = ANY(%s)",
-                    (map_id, gone),
-                )
-            ]
-            conn.execute("DELETE FROM tiles WHERE map_id = %s AND version = ANY(%s)", (map_id, gone))
             conn.execute("DELETE FROM versions WHERE map_id = %s AND version = ANY(%s)", (map_id, gone))
+            # the rows only the deleted versions held (runs meeting [min(gone), max(gone)])
+            hashes = sorted(
+                {
+                    bytes(r[0])
+                    for r in conn.execute(
+                        self._sql(f"DELETE {UNHELD_TILES} RETURNING blob_hash"), (map_id, gone[0], gone[-1])
+                    )
+                }
+            )
             self._delete_orphans(conn, hashes)
             self._notify(conn, map_id, gone)
         for listener in self._prune_listeners:

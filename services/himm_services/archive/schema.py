@@ -1,6 +1,13 @@
 """The archive database's schema and its migrations (SQLite).
 
-Schema 2 (this archive) differs from schema 1 in two ways:
+Schema 3 (this archive) stores a tile row once for the run of versions that hold it:
+``tiles (map_id, tx, ty, first_version, until_version, blob_hash)`` places the blob at
+(tx, ty) in versions ``first_version <= v < until_version`` (``until_version`` NULL: up
+to the current one), so a version that changes one tile writes one row and ends one
+instead of copying a row per tile of the map. The migration from schema 2 turns every
+row of version v into the run ``[v, v + 1)``, or ``[v, NULL)`` for a map's current version.
+
+Schema 2 differs from schema 1 in two ways:
 
 * ``versions.content``: a 16-byte hash of a version's content (its bounds and the
   hashes of its tiles, see :func:`content_key`), so a version equal to the map's
@@ -25,7 +32,7 @@ from himm.mapping.grid import CellBounds
 
 log = logging.getLogger("himm.archive.storage")
 
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS meta (
@@ -69,11 +76,12 @@ CREATE TABLE IF NOT EXISTS versions (
 ) WITHOUT ROWID;
 CREATE TABLE IF NOT EXISTS tiles (
     map_id TEXT NOT NULL,
-    version INTEGER NOT NULL,
     tx INTEGER NOT NULL,
     ty INTEGER NOT NULL,
+    first_version INTEGER NOT NULL,
+    until_version INTEGER,
     blob_hash BLOB NOT NULL,
-    PRIMARY KEY (map_id, version, ty, tx)
+    PRIMARY KEY (map_id, ty, tx, first_version)
 ) WITHOUT ROWID;
 CREATE INDEX IF NOT EXISTS tiles_by_blob ON tiles (blob_hash);
 CREATE TABLE IF NOT EXISTS blobs (
@@ -120,6 +128,8 @@ def create_or_migrate(conn: sqlite3.Connection) -> int:
     before = int(row[0]) if row is not None else SCHEMA_VERSION
     if before == 1:
         _migrate_1_to_2(conn)
+    if before in (1, 2):
+        _migrate_2_to_3(conn)
     if before <= SCHEMA_VERSION:
         for statement in SCHEMA.split(";"):
             if statement.strip():
@@ -143,3 +153,21 @@ def _migrate_1_to_2(conn: sqlite3.Connection) -> None:
             "UPDATE versions SET content = ? WHERE map_id = ? AND version = ?", (key, map_id, version)
         )
     log.info("archive database migrated from schema 1 to 2 (%d versions hashed)", len(versions))
+
+
+def _migrate_2_to_3(conn: sqlite3.Connection) -> None:
+    """Tile rows per run of versions: version v's rows become ``[v, v + 1)``, the current
+    version's ``[v, NULL)``."""
+    conn.execute("ALTER TABLE tiles RENAME TO tiles_2")
+    conn.execute("DROP INDEX IF EXISTS tiles_by_blob")
+    for statement in SCHEMA.split(";"):
+        if "TABLE IF NOT EXISTS tiles " in statement:
+            conn.execute(statement)
+    moved = conn.execute(
+        "INSERT INTO tiles (map_id, tx, ty, first_version, until_version, blob_hash) "
+        "SELECT t.map_id, t.tx, t.ty, t.version, "
+        "CASE WHEN t.version = m.current_version THEN NULL ELSE t.version + 1 END, t.blob_hash "
+        "FROM tiles_2 t JOIN maps m ON m.map_id = t.map_id"
+    ).rowcount
+    conn.execute("DROP TABLE tiles_2")
+    log.info("archive database migrated from schema 2 to 3 (%d tile rows)", moved)

@@ -12,7 +12,9 @@ Model:
   the delta ``seq`` it includes. It is stored as 64 x 64-cell tiles of states (0
   unknown, CV + 1 known: :class:`himm.export.raster.MapRaster`), zlib-compressed and
   shared between versions by content hash, and written in one transaction with its
-  row, so a version is either wholly there or not at all.
+  row, so a version is either wholly there or not at all. A version given as the tiles
+  changed since the current one (:class:`VersionTiles` with a ``base``) writes only
+  those: one tile row per changed tile (:mod:`.encoding`), whatever the map's size.
 
 A version whose cells equal the map's current version is not written
 (:meth:`~MapRepository.write_version` returns None): a parked robot's map does not grow
@@ -46,27 +48,31 @@ import os
 import sqlite3
 import threading
 import time
+import zlib
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import AbstractContextManager, contextmanager
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Protocol
 
-from himm.export.raster import MapRaster
+import numpy as np
+
+from himm.export.raster import TILE, MapRaster, split_tiles
 from himm.mapping.grid import CellBounds
 from himm_services.archive.cache import ByteLRU
 from himm_services.archive.encoding import (
     DamagedVersion,
-    HashedTiles,
+    NotIncremental,
+    PreviousVersion,
+    VersionPlan,
     decode_version,
-    digest,
     from_i64,
-    hash_tiles,
+    plan_version,
     to_i64,
 )
 from himm_services.archive.schema import SCHEMA_VERSION, create_or_migrate, ensure_incremental_vacuum
 
-__all__ = ["SCHEMA_VERSION", "MapRepository", "SQLiteRepository", "StorageError"]
+__all__ = ["SCHEMA_VERSION", "MapRepository", "NotIncremental", "SQLiteRepository", "StorageError"]
 
 log = logging.getLogger("himm.archive.storage")
 
@@ -118,16 +124,47 @@ class VersionRecord:
 
 
 @dataclass(frozen=True)
+class VersionTiles:
+    """A version as 64 x 64-cell tiles of states (tile (tx, ty) holds cells
+    ``tx * 64 .. tx * 64 + 63``, rows = y): with ``base`` None, every tile with a known cell
+    and the version's cell box ``bounds``; with ``base``, only the tiles that changed since
+    version ``base`` of the map (``bounds`` is then worked out from that version's)."""
+
+    cell_size: float
+    tiles: Sequence[tuple[int, int, np.ndarray]]
+    bounds: CellBounds | None = None
+    base: int | None = None
+
+
+@dataclass(frozen=True)
 class NewVersion:
-    """What :meth:`MapRepository.write_version` stores: the map's state at ``seq``."""
+    """What :meth:`MapRepository.write_version` stores: the map's state at ``seq``, as a
+    raster or as tiles (exactly one of the two)."""
 
     map_id: str
     robot_id: str
     frame_id: str
     seq: int
     stamp_ns: int
-    raster: MapRaster
+    raster: MapRaster | None = None
     mapper_map_id: str | None = None  # the mapper's map_id; default: map_id
+    tiles: VersionTiles | None = None
+
+    @property
+    def cell_size(self) -> float:
+        """Side of a cell [m]."""
+        if self.tiles is not None:
+            return self.tiles.cell_size
+        assert self.raster is not None, "a NewVersion needs a raster or tiles"
+        return self.raster.cell_size
+
+    def as_tiles(self) -> VersionTiles:
+        """The version as :class:`VersionTiles`."""
+        if self.tiles is not None:
+            return self.tiles
+        assert self.raster is not None, "a NewVersion needs a raster or tiles"
+        raster = self.raster
+        return VersionTiles(raster.cell_size, split_tiles(raster), raster.box)
 
 
 class MapRepository(Protocol):
@@ -141,7 +178,8 @@ class MapRepository(Protocol):
     def write_version(self, new: NewVersion, now_ns: int | None = None) -> VersionRecord | None:
         """Store the next version of ``new.map_id`` (creating the map) in one transaction;
         durable when it returns. None, and nothing written, when its cells equal the map's
-        current version's. Raises MapDeleted, MapConflict or StorageError."""
+        current version's. Raises MapDeleted, MapConflict, NotIncremental (tiles given as
+        changes that cannot be written as such: give the whole map) or StorageError."""
 
     def maps(
         self,
@@ -161,8 +199,11 @@ class MapRepository(Protocol):
 
     def get_version(self, map_id: str, version: int) -> VersionRecord | None: ...
 
-    def load_raster(self, map_id: str, version: int) -> tuple[VersionRecord, MapRaster] | None:
-        """A version's cells; None if there is no such version. StorageError if corrupt."""
+    def load_raster(
+        self, map_id: str, version: int, box: CellBounds | None = None
+    ) -> tuple[VersionRecord, MapRaster] | None:
+        """A version's cells (only the tiles meeting ``box`` read, the raster of ``box``);
+        None if there is no such version. StorageError if corrupt."""
 
     def delete_map(self, map_id: str, now_ns: int | None = None) -> bool:
         """Delete every version of a map; False if there was no such (live) map."""
@@ -232,22 +273,125 @@ def version_record(row: tuple) -> VersionRecord:
     )
 
 
-def new_version_record(new: NewVersion, now_ns: int, hashed: HashedTiles) -> VersionRecord:
+def new_version_record(new: NewVersion, now_ns: int, plan: VersionPlan) -> VersionRecord:
     """The record of ``new`` as written at ``now_ns`` [ns since the epoch]; its number
     (0 here) is given in the write transaction."""
-    raster = new.raster
     return VersionRecord(
         map_id=new.map_id,
         version=0,
         created_ns=now_ns,
         seq=new.seq,
         stamp_ns=new.stamp_ns,
-        bounds=raster.box,
-        known_cells=raster.known_count(),
-        occupied_cells=raster.occupied_count(),
-        tiles=len(hashed.placed),
-        digest=digest(hashed.raw),
+        bounds=plan.bounds,
+        known_cells=plan.known_cells,
+        occupied_cells=plan.occupied_cells,
+        tiles=plan.tiles,
+        digest=plan.digest,
     )
+
+
+def previous_version(record: VersionRecord | None) -> PreviousVersion | None:
+    """What :func:`~.encoding.plan_version` needs of a map's current version."""
+    if record is None:
+        return None
+    return PreviousVersion(
+        record.version, record.bounds, record.known_cells, record.occupied_cells, record.tiles, record.digest
+    )
+
+
+def tile_range(box: CellBounds) -> tuple[int, int, int, int]:
+    """The inclusive tile range (tx0, ty0, tx1, ty1) meeting a non-empty cell box."""
+    return box.ix0 // TILE, box.iy0 // TILE, (box.ix1 - 1) // TILE, (box.iy1 - 1) // TILE
+
+
+def tiles_query(map_id: str, version: int, box: CellBounds | None) -> tuple[str, list[object]]:
+    """The query of a version's tile rows (tx, ty, hash), those meeting ``box`` if given
+    (an empty query for an empty box), with ``?`` placeholders, and its arguments."""
+    args: list[object] = [map_id, version, version]
+    if box is None:
+        return TILES_OF_VERSION, args
+    if box.width <= 0 or box.height <= 0:
+        return "", []
+    tx0, ty0, tx1, ty1 = tile_range(box)
+    return TILES_OF_VERSION + TILES_IN_RANGE, [*args, tx0, tx1, ty0, ty1]
+
+
+#: The rows of version ? (map, version, version) of a map: the runs that hold it.
+TILES_OF_VERSION = (
+    "SELECT tx, ty, blob_hash FROM tiles WHERE map_id = ? AND first_version <= ? "
+    "AND (until_version IS NULL OR until_version > ?)"
+)
+#: ... and only those in a tile range (tx0, tx1, ty0, ty1).
+TILES_IN_RANGE = " AND tx BETWEEN ? AND ? AND ty BETWEEN ? AND ?"
+#: Rows no remaining version holds after versions were deleted (map, lowest and highest
+#: deleted version): a run ending after the lowest and starting before the highest.
+UNHELD_TILES = (
+    "FROM tiles WHERE map_id = ? AND until_version IS NOT NULL AND until_version > ? AND first_version <= ? "
+    "AND NOT EXISTS (SELECT 1 FROM versions v WHERE v.map_id = tiles.map_id "
+    "AND v.version >= tiles.first_version AND v.version < tiles.until_version)"
+)
+
+
+def check_map(new: NewVersion, robot_id: str, cell_size: float, deleted_ns: int | None) -> None:
+    """Raise MapDeleted or MapConflict if ``new`` cannot be the next version of this map."""
+    if deleted_ns is not None:
+        raise MapDeleted(f"map {new.map_id} was deleted")
+    if robot_id != new.robot_id or cell_size != new.cell_size:
+        raise MapConflict(
+            f"map {new.map_id} belongs to robot {robot_id} with {cell_size} m cells, "
+            f"not to {new.robot_id} with {new.cell_size} m cells"
+        )
+
+
+def plan_write(
+    given: VersionTiles,
+    previous: PreviousVersion | None,
+    current_rows: Callable[[Iterable[tuple[int, int]] | None], dict[tuple[int, int], bytes]],
+    blob_states: Callable[[set[bytes]], dict[bytes, bytes]],
+) -> VersionPlan:
+    """The rows of a new version, read from the backend through ``current_rows(keys)``
+    (the current rows at ``keys``, or all of them for None) and ``blob_states(hashes)``.
+    Raises NotIncremental if ``given`` are changes on another version than the current."""
+    if given.base is None:
+        if given.bounds is None:
+            raise ValueError("a whole version's tiles need its bounds")
+        return plan_version(given.tiles, current_rows(None), previous, bounds=given.bounds)
+    if previous is None or previous.version != given.base:
+        raise NotIncremental(
+            f"changes on version {given.base}, but the current version is "
+            f"{previous.version if previous is not None else 'none'}"
+        )
+    current = current_rows([(tx, ty) for tx, ty, _ in given.tiles])
+    return plan_version(
+        given.tiles, current, previous, bounds=None, old_states=blob_states(set(current.values()))
+    )
+
+
+def decode_loaded(
+    record: VersionRecord,
+    tile_rows: Iterable[tuple[int, int, bytes]],
+    stored: Iterable[tuple[bytes, bytes]],
+    cached: dict[bytes, bytes],
+    cache: ByteLRU,
+    cell_size: float,
+    box: CellBounds | None,
+) -> MapRaster:
+    """The raster of a loaded version (of ``box`` if given: its rows are then a region's);
+    StorageError if it is damaged."""
+    try:
+        return decode_version(
+            tile_rows,
+            stored,
+            cached,
+            cache,
+            tiles=record.tiles,
+            digest_value=record.digest,
+            bounds=box if box is not None else record.bounds,
+            cell_size=cell_size,
+            whole=box is None,
+        )
+    except DamagedVersion as exc:
+        raise StorageError(f"map {record.map_id} version {record.version}: {exc}") from exc
 
 
 class SqlReads:
@@ -436,57 +580,61 @@ class SQLiteRepository(SqlReads):
     # ------------------------------------------------------------------ versions
     def write_version(self, new: NewVersion, now_ns: int | None = None) -> VersionRecord | None:
         now = now_ns if now_ns is not None else time.time_ns()
-        hashed = hash_tiles(new.raster)
-        content = hashed.content
-        if self._current_content(new) == content:
-            return None  # found before compressing anything
-        compressed = hashed.compressed()
-        record = new_version_record(new, now, hashed)
-        box = record.bounds
-        placed = hashed.placed
+        given = new.as_tiles()
         with self._write() as conn:
-            version = self._next_version(conn, new, content, now)
-            if version is None:
+            current = self._map_state(conn, new)
+            previous = previous_version(current)
+            plan = plan_write(
+                given,
+                previous,
+                lambda keys: self._current_rows(conn, new.map_id, keys),
+                lambda hashes: self._blob_states(conn, hashes),
+            )
+            if plan.same_as(previous):
                 return None
-            r = record
+            version = 1 if current is None else current.version + 1
+            record = replace(new_version_record(new, now, plan), version=version)
+            self._store_blobs(conn, plan)
+            self._save_map(conn, new, version, now)
+            r, box = record, record.bounds
             conn.execute(
                 _INSERT_VERSION,
                 (r.map_id, version, now, to_i64(r.seq), r.stamp_ns, box.ix0, box.iy0, box.ix1, box.iy1)
-                + (r.known_cells, r.occupied_cells, r.tiles, r.digest, content),
+                + (r.known_cells, r.occupied_cells, r.tiles, r.digest, plan.content),
             )
             conn.executemany(
-                "INSERT OR IGNORE INTO blobs (hash, data) VALUES (?, ?)", list(compressed.items())
+                "UPDATE tiles SET until_version = ? "
+                "WHERE map_id = ? AND ty = ? AND tx = ? AND until_version IS NULL",
+                [(version, new.map_id, ty, tx) for tx, ty in plan.close],
             )
             conn.executemany(
-                "INSERT INTO tiles (map_id, version, tx, ty, blob_hash) VALUES (?, ?, ?, ?, ?)",
-                [(new.map_id, version, tx, ty, key) for tx, ty, key in placed],
+                "INSERT INTO tiles (map_id, tx, ty, first_version, blob_hash) VALUES (?, ?, ?, ?, ?)",
+                [(new.map_id, tx, ty, version, key) for tx, ty, key in plan.insert],
             )
             conn.execute(_TOUCH_ROBOT, (new.robot_id, now, now))
-        return replace(record, version=version)
+        return record
 
-    def _current_content(self, new: NewVersion) -> bytes | None:
-        """The content key of the map's current version, if the map is ``new``'s (same
-        robot and cell size, not deleted)."""
-        with self._read() as conn:
-            row = conn.execute(
-                f"SELECT v.content FROM {MAP_FROM} WHERE m.map_id = ? AND m.deleted_ns IS NULL "
-                "AND m.robot_id = ? AND m.cell_size_m = ?",
-                (new.map_id, new.robot_id, new.raster.cell_size),
-            ).fetchone()
-        return bytes(row[0]) if row is not None and row[0] is not None else None
-
-    @staticmethod
-    def _next_version(conn: sqlite3.Connection, new: NewVersion, content: bytes, now: int) -> int | None:
-        """In the write transaction: the number of ``new``'s version, with the map's row
-        created or updated; None (nothing changed) when the current version has ``content``."""
-        cell_size = new.raster.cell_size
+    def _map_state(self, conn: sqlite3.Connection, new: NewVersion) -> VersionRecord | None:
+        """In the write transaction: the current version of ``new``'s map (None for a new
+        map). Raises MapDeleted, or MapConflict if the map is another robot's or cell size's."""
         row = conn.execute(
-            "SELECT m.robot_id, m.cell_size_m, m.current_version, m.deleted_ns, v.content FROM maps m "
-            "LEFT JOIN versions v ON v.map_id = m.map_id AND v.version = m.current_version "
-            "WHERE m.map_id = ?",
+            "SELECT robot_id, cell_size_m, current_version, deleted_ns FROM maps WHERE map_id = ?",
             (new.map_id,),
         ).fetchone()
         if row is None:
+            return None
+        check_map(new, row[0], float(row[1]), row[3])
+        got = conn.execute(
+            f"SELECT {VERSION_COLUMNS} FROM versions WHERE map_id = ? AND version = ?",
+            (new.map_id, int(row[2])),
+        ).fetchone()
+        if got is None:
+            raise StorageError(f"map {new.map_id}: its current version {row[2]} is missing")
+        return version_record(got)
+
+    @staticmethod
+    def _save_map(conn: sqlite3.Connection, new: NewVersion, version: int, now: int) -> None:
+        if version == 1:
             conn.execute(
                 "INSERT INTO maps (map_id, robot_id, mapper_map_id, frame_id, cell_size_m, created_ns, "
                 "updated_ns, current_version) VALUES (?, ?, ?, ?, ?, ?, ?, 1)",
@@ -495,29 +643,70 @@ class SQLiteRepository(SqlReads):
                     new.robot_id,
                     new.mapper_map_id or new.map_id,
                     new.frame_id,
-                    cell_size,
+                    new.cell_size,
                     now,
                     now,
                 ),
             )
-            return 1
-        if row[3] is not None:
-            raise MapDeleted(f"map {new.map_id} was deleted")
-        if row[0] != new.robot_id or float(row[1]) != cell_size:
-            raise MapConflict(
-                f"map {new.map_id} belongs to robot {row[0]} with {row[1]} m cells, "
-                f"not to {new.robot_id} with {cell_size} m cells"
+        else:
+            conn.execute(
+                "UPDATE maps SET updated_ns = ?, current_version = ? WHERE map_id = ?",
+                (now, version, new.map_id),
             )
-        if row[4] is not None and bytes(row[4]) == content:
-            return None
-        version = int(row[2]) + 1
-        conn.execute(
-            "UPDATE maps SET updated_ns = ?, current_version = ? WHERE map_id = ?", (now, version, new.map_id)
+
+    @staticmethod
+    def _current_rows(
+        conn: sqlite3.Connection, map_id: str, keys: Iterable[tuple[int, int]] | None
+    ) -> dict[tuple[int, int], bytes]:
+        """The map's current tile rows, (tx, ty) -> hash: all, or those at ``keys``."""
+        if keys is None:
+            rows = conn.execute(
+                "SELECT tx, ty, blob_hash FROM tiles WHERE map_id = ? AND until_version IS NULL", (map_id,)
+            ).fetchall()
+        else:
+            rows = []
+            for tx, ty in keys:
+                rows += conn.execute(
+                    "SELECT tx, ty, blob_hash FROM tiles WHERE map_id = ? AND ty = ? AND tx = ? "
+                    "AND until_version IS NULL",
+                    (map_id, ty, tx),
+                ).fetchall()
+        return {(int(r[0]), int(r[1])): bytes(r[2]) for r in rows}
+
+    def _blob_states(self, conn: sqlite3.Connection, hashes: set[bytes]) -> dict[bytes, bytes]:
+        """The decoded states of these blobs (from the tile cache where it has them)."""
+        out = {h: raw for h in hashes if (raw := self.tile_cache.get(h))}
+        missing = list(hashes - out.keys())
+        for i in range(0, len(missing), 500):
+            chunk = missing[i : i + 500]
+            for h, data in conn.execute(
+                f"SELECT hash, data FROM blobs WHERE hash IN ({','.join('?' * len(chunk))})", chunk
+            ).fetchall():
+                out[bytes(h)] = zlib.decompress(data)
+        return out
+
+    @staticmethod
+    def _store_blobs(conn: sqlite3.Connection, plan: VersionPlan) -> None:
+        """Store the plan's new blobs that are not stored yet (compressing only those)."""
+        keys = list(plan.raw)
+        present: set[bytes] = set()
+        for i in range(0, len(keys), 500):
+            chunk = keys[i : i + 500]
+            present.update(
+                bytes(r[0])
+                for r in conn.execute(
+                    f"SELECT hash FROM blobs WHERE hash IN ({','.join('?' * len(chunk))})", chunk
+                ).fetchall()
+            )
+        conn.executemany(
+            "INSERT OR IGNORE INTO blobs (hash, data) VALUES (?, ?)",
+            list(plan.compressed(k for k in keys if k not in present).items()),
         )
-        return version
 
     # ------------------------------------------------------------------ reads (and SqlReads)
-    def load_raster(self, map_id: str, version: int) -> tuple[VersionRecord, MapRaster] | None:
+    def load_raster(
+        self, map_id: str, version: int, box: CellBounds | None = None
+    ) -> tuple[VersionRecord, MapRaster] | None:
         with self._read() as conn:
             row = conn.execute(
                 f"SELECT {VERSION_COLUMNS}, (SELECT cell_size_m FROM maps WHERE map_id = ?) "
@@ -526,9 +715,8 @@ class SQLiteRepository(SqlReads):
             ).fetchone()
             if row is None:
                 return None
-            tile_rows = conn.execute(
-                "SELECT tx, ty, blob_hash FROM tiles WHERE map_id = ? AND version = ?", (map_id, version)
-            ).fetchall()
+            query, args = tiles_query(map_id, version, box)
+            tile_rows = conn.execute(query, args).fetchall() if query else []
             decoded = {h: raw for h in {bytes(r[2]) for r in tile_rows} if (raw := self.tile_cache.get(h))}
             missing = list({bytes(r[2]) for r in tile_rows} - decoded.keys())
             stored = []
@@ -538,20 +726,7 @@ class SQLiteRepository(SqlReads):
                     f"SELECT hash, data FROM blobs WHERE hash IN ({','.join('?' * len(chunk))})", chunk
                 ).fetchall()
         record = version_record(row[:13])
-        try:
-            raster = decode_version(
-                tile_rows,
-                stored,
-                decoded,
-                self.tile_cache,
-                tiles=record.tiles,
-                digest_value=record.digest,
-                bounds=record.bounds,
-                cell_size=float(row[13]),
-            )
-        except DamagedVersion as exc:
-            raise StorageError(f"map {map_id} version {version}: {exc}") from exc
-        return record, raster
+        return record, decode_loaded(record, tile_rows, stored, decoded, self.tile_cache, float(row[13]), box)
 
     # ------------------------------------------------------------------ deletes
     def delete_map(self, map_id: str, now_ns: int | None = None) -> bool:
@@ -627,15 +802,11 @@ class SQLiteRepository(SqlReads):
         if not gone:
             return []
         marks = ",".join("?" * len(gone))
-        hashes = [
-            r[0]
-            for r in conn.execute(
-                f"SELECT DISTINCT blob_hash FROM tiles WHERE map_id = ? AND version IN ({marks})",
-                (map_id, *gone),
-            )
-        ]
-        conn.execute(f"DELETE FROM tiles WHERE map_id = ? AND version IN ({marks})", (map_id, *gone))
         conn.execute(f"DELETE FROM versions WHERE map_id = ? AND version IN ({marks})", (map_id, *gone))
+        # the rows only the deleted versions held (runs meeting [min(gone), max(gone)])
+        held = (map_id, gone[0], gone[-1])
+        hashes = list({r[0] for r in conn.execute(f"SELECT blob_hash {UNHELD_TILES}", held)})
+        conn.execute(f"DELETE {UNHELD_TILES}", held)
         conn.executemany(
             "DELETE FROM blobs WHERE hash = ? AND NOT EXISTS (SELECT 1 FROM tiles WHERE blob_hash = ?)",
             [(h, h) for h in hashes],

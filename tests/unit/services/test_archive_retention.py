@@ -161,8 +161,21 @@ def test_the_current_version_and_a_version_being_read_are_never_pruned(repo) -> 
 
 
 def downgrade_to_schema_1(path: Path) -> None:
-    """Make ``path`` what schema 1 wrote: no ``content`` column, no auto_vacuum."""
+    """Make ``path`` what schema 1 wrote: a tile row per version, no ``content`` column,
+    no auto_vacuum."""
     conn = sqlite3.connect(path, isolation_level=None)
+    conn.execute(
+        "CREATE TABLE tiles_1 (map_id TEXT NOT NULL, version INTEGER NOT NULL, tx INTEGER NOT NULL, "
+        "ty INTEGER NOT NULL, blob_hash BLOB NOT NULL, PRIMARY KEY (map_id, version, ty, tx)) WITHOUT ROWID"
+    )
+    conn.execute(
+        "INSERT INTO tiles_1 SELECT t.map_id, v.version, t.tx, t.ty, t.blob_hash FROM tiles t "
+        "JOIN versions v ON v.map_id = t.map_id AND v.version >= t.first_version "
+        "AND (t.until_version IS NULL OR v.version < t.until_version)"
+    )
+    conn.execute("DROP TABLE tiles")
+    conn.execute("ALTER TABLE tiles_1 RENAME TO tiles")
+    conn.execute("CREATE INDEX tiles_by_blob ON tiles (blob_hash)")
     conn.execute("ALTER TABLE versions DROP COLUMN content")
     conn.execute("UPDATE meta SET value = '1' WHERE key = 'schema_version'")
     conn.execute("PRAGMA auto_vacuum=NONE")

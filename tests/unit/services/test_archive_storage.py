@@ -12,13 +12,15 @@ import numpy as np
 import pytest
 
 from himm.export.raster import raster_of
-from himm.mapping.grid import HistogramGrid
+from himm.mapping.grid import CellBounds, HistogramGrid
 from himm_services.archive.storage import (
     MapConflict,
     MapDeleted,
     NewVersion,
+    NotIncremental,
     SQLiteRepository,
     StorageError,
+    VersionTiles,
 )
 from repository_support import scalar, sql
 
@@ -70,9 +72,60 @@ def test_unchanged_tiles_are_stored_once(repo) -> None:
     for seq in range(1, 5):
         grid.apply_delta([[3, 3]], [seq])  # one tile changes in each version
         repo.write_version(new(grid, seq=seq))
-    tiles = scalar(repo, "SELECT count(*) FROM tiles")
-    blobs = scalar(repo, "SELECT count(*) FROM blobs")
-    assert tiles == 4 * (blobs - 3)
+    per_version = repo.get_version("m1", 1).tiles
+    # a tile row holds a run of versions: each later version adds one row (and one blob)
+    assert scalar(repo, "SELECT count(*) FROM tiles") == per_version + 3
+    assert scalar(repo, "SELECT count(*) FROM blobs") == per_version + 3
+    assert [v.tiles for v in repo.versions("m1")] == [per_version] * 4
+
+
+def changed_tiles(grid: HistogramGrid, point: int) -> list[tuple[int, int, np.ndarray]]:
+    out = []
+    for tx, ty in grid.changed_tiles_since(point).tolist():
+        states = grid.tile_states(tx, ty)
+        assert states is not None
+        out.append((tx, ty, states))
+    return out
+
+
+def test_a_version_of_the_changed_tiles_stores_one_row_per_changed_tile(repo) -> None:
+    grid = grid_with(3)
+    point = grid.checkpoint()
+    full = VersionTiles(grid.cell_size, list(grid.tiles()), grid.bounds())
+    v1 = repo.write_version(NewVersion("m1", "r1", "map", 1, 10, tiles=full))
+    rows, blobs = scalar(repo, "SELECT count(*) FROM tiles"), scalar(repo, "SELECT count(*) FROM blobs")
+    assert v1 is not None and v1.tiles == rows
+    for seq, (cell, value) in enumerate([((3, 3), 15), ((3, 4), 2), ((1000, -700), 9)], start=2):
+        grid.apply_delta([cell], [value])
+        changes = VersionTiles(grid.cell_size, changed_tiles(grid, point), base=seq - 1)
+        point = grid.checkpoint()
+        record = repo.write_version(NewVersion("m1", "r1", "map", seq, seq * 10, tiles=changes))
+        assert record is not None and record.version == seq
+        rows, blobs = rows + 1, blobs + 1
+        assert scalar(repo, "SELECT count(*) FROM tiles") == rows
+        assert scalar(repo, "SELECT count(*) FROM blobs") == blobs
+        # what it reads back, and its figures, are those of the whole map written at once
+        got, raster = repo.load_raster("m1", seq)
+        expected = raster_of(grid.dense())
+        assert np.array_equal(raster.state, expected.state) and raster.box == expected.box
+        assert got.bounds == grid.bounds() == repo.get_map("m1").bounds
+        assert got.known_cells == expected.known_count() and got.occupied_cells == expected.occupied_count()
+        assert got.tiles == len(list(grid.tiles()))
+    # the same changes again: nothing to write; changes on an old version: not as changes
+    again = VersionTiles(grid.cell_size, changes.tiles, base=4)
+    assert repo.write_version(NewVersion("m1", "r1", "map", 9, 90, tiles=again)) is None
+    stale = VersionTiles(grid.cell_size, changes.tiles, base=2)
+    with pytest.raises(NotIncremental):
+        repo.write_version(NewVersion("m1", "r1", "map", 9, 90, tiles=stale))
+    # older versions read back as they were; a region reads only the tiles it covers
+    _, first = repo.load_raster("m1", 1)
+    assert first.state[3 - first.iy0, 3 - first.ix0] != 16
+    box = CellBounds(0, 0, 10, 10)
+    _, region = repo.load_raster("m1", 4, box)
+    assert region.box == box and np.array_equal(region.state, raster_of(grid.dense()).crop(box).state)
+    assert repo.prune_versions("m1", [1, 2]) == [1, 2]
+    assert np.array_equal(repo.load_raster("m1", 4)[1].state, raster_of(grid.dense()).state)
+    assert scalar(repo, "SELECT count(*) FROM blobs WHERE hash NOT IN (SELECT blob_hash FROM tiles)") == 0
 
 
 def test_the_database_is_wal_with_full_sync(sqlite_repo: SQLiteRepository) -> None:
