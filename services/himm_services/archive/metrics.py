@@ -28,6 +28,8 @@ ARCHIVE_COUNTERS = {
     "versions_written": "map versions committed to storage",
     "version_write_errors": "map versions that could not be written",
     "versions_unchanged": "map versions not written: the same cells as the map's current version",
+    "versions_not_incremental": "map versions written whole: the current version was not the one "
+    "the changed tiles were on",
     "versions_pruned": "map versions deleted by the retention policy",
     "prune_errors": "retention passes over a map that failed (storage errors)",
     "goals_published": "goals published on the bus",

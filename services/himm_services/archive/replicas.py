@@ -30,11 +30,21 @@ from typing import Any
 import zenoh
 
 from himm.export.raster import MapRaster, raster_of
+from himm.mapping.grid import HistogramGrid
 from himm.mapping.replica import DeltaOutcome, GridReplica, ReplicaState
 from himm.wire import keys
 from himm.wire.messages import ALL_ROBOTS, GridDelta, GridSnapshot
 from himm_services.archive.pruning import Pruner
-from himm_services.archive.storage import MapConflict, MapDeleted, MapRepository, NewVersion, StorageError
+from himm_services.archive.storage import (
+    MapConflict,
+    MapDeleted,
+    MapRepository,
+    NewVersion,
+    NotIncremental,
+    StorageError,
+    VersionRecord,
+    VersionTiles,
+)
 from himm_services.runtime.bus import Bus, Counters, Inbound, Inbox
 
 log = logging.getLogger("himm.archive")
@@ -129,6 +139,9 @@ class _Entry:
     stale_since_ns: int | None = None
     # live picture cache: (generation, raster)
     live_cache: tuple[int, MapRaster] | None = None
+    # the last version written or found equal: (grid, map id, version, checkpoint of the
+    # grid then), so the next version writes only the tiles changed since
+    archived: tuple[HistogramGrid, str, int, int] | None = None
 
 
 class ReplicaRegistry:
@@ -483,22 +496,28 @@ class ArchiveCore:
         if not self._dirty(robot, entry):
             return
         replica = entry.replica
-        assert replica.grid is not None and replica.map_id is not None
-        if replica.grid.bounds() is None:
-            return  # nothing known yet: nothing to archive
+        grid = replica.grid
+        assert grid is not None and replica.map_id is not None
         map_id, seq = archive_map_id(robot, replica.map_id), replica.seq
-        new = NewVersion(
-            map_id=map_id,
-            robot_id=robot,
-            frame_id=entry.frame_id,
-            seq=seq,
-            stamp_ns=replica.last_stamp_ns or 0,
-            raster=raster_of(replica.grid.dense()),
-            mapper_map_id=replica.map_id,
-        )
+        base = entry.archived
+        if base is not None and (base[0] is not grid or base[1] != map_id):
+            base = None  # another grid (a snapshot replaced it) or another map: write it whole
+        point = grid.checkpoint()
+        tiles = _changed_tiles(grid, base[3], base[2]) if base is not None else _all_tiles(grid)
+        if tiles is None:
+            return  # nothing known yet: nothing to archive
         entry.last_write_at = now
         try:
-            record = self.repo.write_version(new, self.wall_ns())
+            try:
+                record = self.repo.write_version(self._version(robot, entry, map_id, tiles), self.wall_ns())
+            except NotIncremental as exc:
+                # the current version is not the one these changes are on (another archive
+                # process wrote one): the whole map, compared with the stored rows, instead
+                log.info("map %s: %s; writing the whole map", map_id, exc)
+                self.counters.add("versions_not_incremental")
+                whole = _all_tiles(grid)
+                assert whole is not None
+                record = self.repo.write_version(self._version(robot, entry, map_id, whole), self.wall_ns())
         except MapDeleted:
             entry.skip_maps.add(map_id)
             log.info("map %s was deleted; not archiving it again", map_id)
@@ -512,6 +531,7 @@ class ArchiveCore:
             self.counters.add("version_write_errors")
             log.error("could not write a version of map %s: %s", map_id, exc)
             return
+        entry.archived = self._archived_now(grid, map_id, seq, point, record)
         entry.written_for, entry.written_seq = map_id, seq
         if record is None:  # the same cells as the map's current version (a parked robot)
             self.counters.add("versions_unchanged")
@@ -527,6 +547,52 @@ class ArchiveCore:
             record.known_cells,
             reason,
         )
+
+    def _version(self, robot: str, entry: _Entry, map_id: str, tiles: VersionTiles) -> NewVersion:
+        replica = entry.replica
+        return NewVersion(
+            map_id=map_id,
+            robot_id=robot,
+            frame_id=entry.frame_id,
+            seq=replica.seq,
+            stamp_ns=replica.last_stamp_ns or 0,
+            mapper_map_id=replica.map_id,
+            tiles=tiles,
+        )
+
+    def _archived_now(
+        self, grid: HistogramGrid, map_id: str, seq: int, point: int, record: VersionRecord | None
+    ) -> tuple[HistogramGrid, str, int, int] | None:
+        """What the next version of this map is written on: the version just written, or
+        if none was (nothing changed), the current one when it holds this grid's cells."""
+        if record is not None:
+            return grid, map_id, record.version, point
+        try:
+            current = self.repo.get_map(map_id)
+            held = self.repo.get_version(map_id, current.current_version) if current is not None else None
+        except StorageError:
+            return None
+        if held is None or held.seq > seq:  # another archive process wrote a newer one
+            return None
+        return grid, map_id, held.version, point
+
+
+def _changed_tiles(grid: HistogramGrid, point: int, version: int) -> VersionTiles:
+    """The tiles of ``grid`` changed since checkpoint ``point``, as changes on ``version``."""
+    tiles = []
+    for tx, ty in grid.changed_tiles_since(point).tolist():
+        states = grid.tile_states(tx, ty)
+        if states is not None:
+            tiles.append((tx, ty, states))
+    return VersionTiles(grid.cell_size, tiles, base=version)
+
+
+def _all_tiles(grid: HistogramGrid) -> VersionTiles | None:
+    """Every tile of ``grid`` with a known cell, or None if no cell is known."""
+    bounds = grid.bounds()
+    if bounds is None:
+        return None
+    return VersionTiles(grid.cell_size, list(grid.tiles()), bounds)
 
 
 # ---------------------------------------------------------------------- worker

@@ -14,7 +14,7 @@ from himm.mapping.grid import HistogramGrid
 from himm.mapping.replica import delta_since, snapshot_of
 from himm.wire.messages import GridDelta, GridSnapshot
 from himm_services.archive.replicas import ArchiveCore, ReplicaRegistry
-from himm_services.archive.storage import SQLiteRepository
+from himm_services.archive.storage import NewVersion, SQLiteRepository
 from himm_services.runtime.bus import Counters
 
 ALIVE = "himm/r1/alive/mapper"
@@ -234,3 +234,46 @@ def test_a_lost_last_delta_is_found_by_the_idle_probe(setup, caplog) -> None:
     [(robot, query)] = core.due_queries(12.0)
     core.on_snapshot(robot, query, mapper.snapshot(), 12.0)  # nothing new this time
     assert counters.get("snapshots_not_newer") == 1 and registry.view("r1").seq == 2
+
+
+def test_later_versions_write_only_the_tiles_changed_since_the_last(setup) -> None:
+    core, repo, registry, counters = setup
+    mapper = archived_once(core)
+    map_id = repo.maps()[0][0].map_id
+    assert repo.get_version(map_id, 1) is not None
+    rows = int(repo._writer.execute("SELECT count(*) FROM tiles").fetchone()[0])
+    for step in range(1, 4):
+        mapper.grid.apply_delta([(5, 5)], [step])  # one cell of one tile
+        mapper.seq += 1
+        delta, mapper.point = delta_since(
+            mapper.grid, mapper.point, "r1", mapper.map_id, mapper.seq, mapper.seq
+        )
+        core.on_delta(delta, 10.0 * step)
+        core.due_versions(10.0 * step)
+        assert repo.get_map(map_id).current_version == 1 + step
+        assert int(repo._writer.execute("SELECT count(*) FROM tiles").fetchone()[0]) == rows + step
+        _, raster = repo.load_raster(map_id, 1 + step)
+        assert np.array_equal(raster.state, raster_of(mapper.grid.dense()).state)
+    assert counters.get("versions_written") == 4 and counters.get("versions_not_incremental") == 0
+    # another writer moved the map on: the next version is written whole (against the
+    # stored rows), and is right
+    other = HistogramGrid()
+    other.apply_delta([(300, 300)], [3])
+    repo.write_version(
+        NewVersion(map_id, "r1", "map", mapper.seq, 0, raster_of(other.dense()), mapper.map_id)
+    )
+    mapper.grid.apply_delta([(6, 6)], [9])
+    mapper.seq += 1
+    delta, mapper.point = delta_since(mapper.grid, mapper.point, "r1", mapper.map_id, mapper.seq, mapper.seq)
+    core.on_delta(delta, 40.0)
+    core.due_versions(40.0)
+    assert counters.get("versions_not_incremental") == 1 and repo.get_map(map_id).current_version == 6
+    _, raster = repo.load_raster(map_id, 6)
+    assert np.array_equal(raster.state, raster_of(mapper.grid.dense()).state)
+    repo.delete_map(map_id)
+    mapper.grid.apply_delta([(7, 7)], [9])
+    mapper.seq += 1
+    delta, mapper.point = delta_since(mapper.grid, mapper.point, "r1", mapper.map_id, mapper.seq, mapper.seq)
+    core.on_delta(delta, 50.0)
+    core.due_versions(50.0)  # a deleted map is not archived again
+    assert repo.get_map(map_id) is None
