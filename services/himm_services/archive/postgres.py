@@ -242,10 +242,9 @@ class PostgresRepository(SqlReads):
         given = new.as_tiles()
         with self._write() as conn:
             conn.execute("SELECT pg_advisory_xact_lock(%s)", (_map_lock(new.map_id),))
-            found = self._map_state(conn, new)
-            if found is False:
+            superseded, current = self._map_state(conn, new)
+            if superseded:
                 return None
-            current = found or None
             previous = previous_version(current)
             plan = plan_write(
                 given,
@@ -279,16 +278,16 @@ class PostgresRepository(SqlReads):
         return record
 
     @staticmethod
-    def _map_state(conn: psycopg.Connection, new: NewVersion) -> VersionRecord | None | bool:
-        """Under the map's lock: its current version (None for a new map), or False when
-        that version's seq is at least ``new.seq`` (another archive wrote it first).
+    def _map_state(conn: psycopg.Connection, new: NewVersion) -> tuple[bool, VersionRecord | None]:
+        """Under the map's lock: whether the current version's seq is at least ``new.seq``
+        (another archive wrote it first), and that version (None for a new map).
         Raises MapDeleted, or MapConflict if the map is another robot's or cell size's."""
         row = conn.execute(
             "SELECT robot_id, cell_size_m, current_version, deleted_ns FROM maps WHERE map_id = %s",
             (new.map_id,),
         ).fetchone()
         if row is None:
-            return None
+            return False, None
         check_map(new, row[0], float(row[1]), row[3])
         got = conn.execute(
             f"SELECT {VERSION_COLUMNS} FROM versions WHERE map_id = %s AND version = %s",
@@ -297,7 +296,7 @@ class PostgresRepository(SqlReads):
         if got is None:
             raise StorageError(f"map {new.map_id}: its current version {row[2]} is missing")
         record = version_record(got)
-        return False if record.seq >= new.seq else record
+        return record.seq >= new.seq, record
 
     @staticmethod
     def _save_map(conn: psycopg.Connection, new: NewVersion, version: int, now: int) -> None:

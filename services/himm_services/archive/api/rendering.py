@@ -101,6 +101,18 @@ class MapCache:
         self.rasters.put((map_id, version), loaded, loaded[1].nbytes + 512)
         return loaded[1]
 
+    def region(self, map_id: str, version: int, box: CellBounds) -> MapRaster:
+        """The cells of ``box`` of a version: cropped from the decoded version if it is in
+        memory, else loaded from storage reading only the tiles that meet ``box`` (a
+        region of a large map costs the region, not the map)."""
+        cached = self.rasters.get((map_id, version))
+        if cached is not None:
+            return cached[1].crop(box)
+        loaded = self.repo.load_raster(map_id, version, box)
+        if loaded is None:
+            raise ApiError(404, f"map {map_id} has no version {version}")
+        return loaded[1]
+
     def rendered(self, kind: str, map_id: str, version: int, *params: Any) -> bytes | None:
         """The file if it is rendered already."""
         body: bytes | None = self.renders.get((kind, map_id, version, *params))

@@ -245,7 +245,6 @@ async def map_cells(
         if (unchanged := not_modified(request, etag, pinned)) is not None:
             return unchanged
         r = cache.cached_raster(map_id, v)
-        if r is None:
-            r = await run_in_threadpool(cache.raster, map_id, v)
+        region = r.crop(box) if r is not None else await run_in_threadpool(cache.region, map_id, v, box)
     info = {"map_id": map_id, "version": v, "robot_id": meta.robot_id, "frame_id": meta.frame_id}
-    return await cells_response(request, r.crop(box), info, etag, pinned)
+    return await cells_response(request, region, info, etag, pinned)
