@@ -1,4 +1,4 @@
-"""``himm bench mapper|sim|archive|stack``: benchmarks that print their figures."""
+"""``himm bench mapper|sim|archive|stack|scale``: benchmarks that print their figures."""
 
 from __future__ import annotations
 
@@ -22,6 +22,7 @@ def add_parsers(commands: Subcommands) -> None:
     _add_sim(benches)
     _add_archive(benches)
     _add_stack(benches)
+    _add_scale(benches)
 
 
 def _add_mapper(benches: Subcommands) -> None:
@@ -103,6 +104,39 @@ def _add_stack(benches: Subcommands) -> None:
     parser.set_defaults(handler=_bench_stack)
 
 
+def _add_scale(benches: Subcommands) -> None:
+    parser = benches.add_parser(
+        "scale",
+        help="per-scan delta, version write, region read and snapshot cost at 10, 100 and 1000 m explored",
+    )
+    add_json(parser)
+    parser.add_argument(
+        "--extents",
+        type=_extents,
+        default=[10.0, 100.0, 1000.0],
+        help="explored extents [m], comma-separated (default 10,100,1000)",
+    )
+    parser.add_argument(
+        "--scans", type=positive_int, default=1000, help="scans per timed pass (default 1000)"
+    )
+    parser.add_argument("--passes", type=positive_int, default=5, help="timed passes; the median (default 5)")
+    parser.add_argument(
+        "--steps", type=positive_int, default=5, help="one-tile versions written per extent (default 5)"
+    )
+    add_update_readme(parser, "also rewrite the scale table in this README.md")
+    parser.set_defaults(handler=_bench_scale)
+
+
+def _extents(text: str) -> list[float]:
+    try:
+        extents = [float(part) for part in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated metres, got {text!r}") from None
+    if not extents or min(extents) < 1.0 or max(extents) > 2000.0:
+        raise argparse.ArgumentTypeError(f"expected extents in 1..2000 m, got {text!r}")
+    return extents
+
+
 def _robot_steps(text: str) -> list[int]:
     try:
         steps = [int(part) for part in text.split(",")]
@@ -140,3 +174,10 @@ def _bench_stack(args: argparse.Namespace) -> int:
 
     result = stack.run(steps=tuple(args.steps), window=args.window, repeats=args.repeats)
     return report(args, result, "bench-stack", stack.readme_section)
+
+
+def _bench_scale(args: argparse.Namespace) -> int:
+    from himm_services.tools.bench import scale
+
+    result = scale.run(extents=args.extents, scans=args.scans, passes=args.passes, steps=args.steps)
+    return report(args, result, "bench-scale", scale.readme_section)
