@@ -162,3 +162,38 @@ def test_results_read_as_lines_and_tables_not_python_reprs(capsys: pytest.Captur
     args.json = True
     report(args, {"x": {"y": 1}}, "s", lambda r: "table")
     assert json.loads(capsys.readouterr().out) == {"x": {"y": 1}}
+
+
+def test_bench_scale_prints_json_figures_at_small_extents(
+    tmp_path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    readme = tmp_path / "README.md"
+    readme.write_text("before\n<!-- himm:bench-scale -->\nold\n<!-- /himm:bench-scale -->\nafter\n")
+    argv = [
+        "bench",
+        "scale",
+        "--json",
+        "--extents",
+        "10,20",
+        "--scans",
+        "50",
+        "--passes",
+        "1",
+        "--steps",
+        "2",
+    ]
+    assert main([*argv, "--update-readme", str(readme)]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert [row["extent_m"] for row in result["rows"]] == [10.0, 20.0]
+    for row in result["rows"]:
+        assert row["scan_us"] > 0 and row["delta_us"] > 0 and row["region_ms"] > 0
+        assert row["version_rows_added"] == 1  # a version with one changed tile: one tile row
+        assert row["cells"] == round(row["extent_m"] / 0.1) ** 2
+        for key in ("snapshot_s", "snapshot_bytes", "snapshot_messages", "replicate_s"):
+            assert key in row
+    assert set(result["floors_met"]) == {"delta_ratio", "version_one_tile", "replicate"}
+    assert result["floors"]["version_one_tile_ms_max"] == 50.0
+    text = readme.read_text()
+    assert "10 x 10 m" in text and "old" not in text and text.endswith("after\n")
+    done = run_cli("bench", "scale", "--extents", "0,x")
+    assert done.returncode == 2 and "extents" in done.stderr
