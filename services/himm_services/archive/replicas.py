@@ -27,10 +27,11 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
 import zenoh
 
 from himm.export.raster import MapRaster, raster_of
-from himm.mapping.grid import HistogramGrid
+from himm.mapping.grid import CellBounds, HistogramGrid
 from himm.mapping.replica import DeltaOutcome, GridReplica, ReplicaState
 from himm.wire import keys
 from himm.wire.messages import ALL_ROBOTS, GridDelta, GridSnapshot
@@ -209,6 +210,30 @@ class ReplicaRegistry:
             raster = raster_of(entry.replica.grid.dense())
             entry.live_cache = (entry.generation, raster)
             return LiveMap(view, raster)
+
+    def live_region(
+        self, robot_id: str, box_of: Callable[[CellBounds, float], CellBounds]
+    ) -> tuple[RobotView, CellBounds, MapRaster] | None:
+        """(view, bounds, the cells of ``box_of(bounds, cell size)``) of the robot's current
+        grid, read at once (one generation), only the tiles of that box; None if it has no
+        grid yet, and an empty bounds box if it knows no cell. Costs the box, not the map
+        (the grid's bounds grow from the tiles changed since they were last asked for)."""
+        with self.lock:
+            entry = self._entries.get(robot_id)
+            if entry is None or entry.replica.grid is None:
+                return None
+            grid = entry.replica.grid
+            view = self._view(robot_id, entry)
+            bounds = grid.bounds()
+            if bounds is None:
+                return (
+                    view,
+                    CellBounds(0, 0, 0, 0),
+                    MapRaster(np.zeros((0, 0), np.uint8), 0, 0, grid.cell_size),
+                )
+            box = box_of(bounds, grid.cell_size)
+            states = grid.states(*box)
+            return view, bounds, MapRaster(states, box.ix0, box.iy0, grid.cell_size)
 
     def live_map_ids(self) -> set[str]:
         with self.lock:
@@ -502,8 +527,9 @@ class ArchiveCore:
         base = entry.archived
         if base is not None and (base[0] is not grid or base[1] != map_id):
             base = None  # another grid (a snapshot replaced it) or another map: write it whole
-        point = grid.checkpoint()
-        tiles = _changed_tiles(grid, base[3], base[2]) if base is not None else _all_tiles(grid)
+        with self.registry.lock:  # the API's readers ask the grid for its bounds meanwhile
+            point = grid.checkpoint()
+            tiles = _changed_tiles(grid, base[3], base[2]) if base is not None else _all_tiles(grid)
         if tiles is None:
             return  # nothing known yet: nothing to archive
         entry.last_write_at = now
@@ -515,7 +541,8 @@ class ArchiveCore:
                 # process wrote one): the whole map, compared with the stored rows, instead
                 log.info("map %s: %s; writing the whole map", map_id, exc)
                 self.counters.add("versions_not_incremental")
-                whole = _all_tiles(grid)
+                with self.registry.lock:
+                    whole = _all_tiles(grid)
                 assert whole is not None
                 record = self.repo.write_version(self._version(robot, entry, map_id, whole), self.wall_ns())
         except MapDeleted:

@@ -148,6 +148,7 @@ class HistogramGrid:
         )
         self.readings_applied = 0
         self.readings_rejected = 0
+        self._bounds_cache: tuple[int, CellBounds | None] | None = None  # (checkpoint, box then)
 
     # ------------------------------------------------------------------ properties
     @property
@@ -241,23 +242,43 @@ class HistogramGrid:
         states = self._region_states(ix0, iy0, ix1, iy1)
         return np.where(states > 0, states - 1, 0).astype(np.uint8)
 
+    def states(self, ix0: int, iy0: int, ix1: int, iy1: int) -> ValueArray:
+        """States of the box (0 unknown, CV + 1 known), laid out like :meth:`region`; reads
+        only the tiles the box meets."""
+        return self._region_states(ix0, iy0, ix1, iy1)
+
     def known_region(self, ix0: int, iy0: int, ix1: int, iy1: int) -> npt.NDArray[np.bool_]:
         """Known-cell mask of the box, laid out like :meth:`region`."""
         return self._region_states(ix0, iy0, ix1, iy1) > 0
 
     def bounds(self) -> CellBounds | None:
-        """Smallest half-open box holding every known cell, or None if none is known."""
-        n = self.tile_count
-        if n == 0:
+        """Smallest half-open box holding every known cell, or None if none is known.
+
+        Known cells never become unknown, so the box only grows: after the first call it
+        is the last box grown by the tiles changed since (a checkpoint of its own), and
+        costs the change, not the map."""
+        cached = self._bounds_cache
+        if cached is None:
+            box = self._bounds_of(np.arange(self.tile_count))
+        else:
+            point, box = cached
+            grown = self._bounds_of(kernels.changed_slots(point, self._index))
+            box = grown if box is None else box if grown is None else _union(box, grown)
+        self._bounds_cache = (self.checkpoint(), box)
+        return box
+
+    def _bounds_of(self, slots: npt.NDArray[np.int64]) -> CellBounds | None:
+        """The box of the known cells of these tiles, or None if they have none."""
+        if slots.size == 0:
             return None
-        occupied = self._cells[:n] > 0
-        has_any = occupied.reshape(n, -1).any(axis=1)
+        occupied = self._cells[slots] > 0
+        has_any = occupied.reshape(slots.size, -1).any(axis=1)
         if not has_any.any():
             return None
-        slots = np.nonzero(has_any)[0]
-        rows = np.any(occupied[slots], axis=2)  # (k, TILE) over ly
-        cols = np.any(occupied[slots], axis=1)  # (k, TILE) over lx
-        base = self._table()[slots, : kernels.T_Y + 1] << kernels.TILE_SHIFT
+        occupied = occupied[has_any]
+        rows = np.any(occupied, axis=2)  # (k, TILE) over ly
+        cols = np.any(occupied, axis=1)  # (k, TILE) over lx
+        base = self._table()[slots[has_any], : kernels.T_Y + 1] << kernels.TILE_SHIFT
         ly_lo = rows.argmax(axis=1)
         ly_hi = kernels.TILE - 1 - rows[:, ::-1].argmax(axis=1)
         lx_lo = cols.argmax(axis=1)
@@ -517,6 +538,10 @@ class HistogramGrid:
         self._cells = grown(self._cells)
         self._stamps = grown(self._stamps)
         self._rebuild_index(self._directory().copy(), grown(self._table()))
+
+
+def _union(a: CellBounds, b: CellBounds) -> CellBounds:
+    return CellBounds(min(a.ix0, b.ix0), min(a.iy0, b.iy0), max(a.ix1, b.ix1), max(a.iy1, b.iy1))
 
 
 def _with_margin(lo: int, hi: int, old_lo: int, old_hi: int, margin: int) -> tuple[int, int]:

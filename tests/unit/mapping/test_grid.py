@@ -358,6 +358,14 @@ def test_changes_since_any_checkpoint_equals_a_scan_of_every_tile(
         else:
             grid.apply_delta([(ix, iy) for ix, iy, _ in step], [v for _, _, v in step])
         points.append(grid.checkpoint())
+        if data.draw(st.booleans()):  # the box, grown from the last one asked for, is exact
+            cells, _ = grid.known_cells()
+            expected_box = (
+                CellBounds(*(int(v) for v in cells.min(axis=0)), *(int(v) + 1 for v in cells.max(axis=0)))
+                if len(cells)
+                else None
+            )
+            assert grid.bounds() == expected_box
     for point in data.draw(st.lists(st.sampled_from(points), min_size=1, max_size=4)):
         cells, values = grid.changes_since(point)
         got = {(int(ix), int(iy)): int(v) for (ix, iy), v in zip(cells, values, strict=True)}

@@ -11,6 +11,7 @@ from fastapi.responses import Response
 from starlette.concurrency import run_in_threadpool
 
 from himm.export.picture import Decorations
+from himm.mapping.grid import CellBounds
 from himm_services.archive import images
 from himm_services.archive.api.deps import ContextDep, RegistryDep, SettingsDep
 from himm_services.archive.api.errors import READ_ERRORS, ApiError, error_responses
@@ -181,14 +182,21 @@ async def live_cells(
     x1: Coordinate = None,
     y1: Coordinate = None,
 ) -> Response:
-    live = await run_in_threadpool(live_of, registry, robot_id)
-    r = live.raster
-    if r.width == 0 or r.height == 0:
+    def box_of(bounds: CellBounds, cell_size: float) -> CellBounds:
+        return region_of(bounds, cell_size, (x0, y0, x1, y1), settings.max_region_cells)
+
+    # only the region's tiles of the live grid are read (not a copy of the whole map)
+    found = await run_in_threadpool(registry.live_region, robot_id, box_of)
+    if found is None:
+        live_of(registry, robot_id)  # the 404 that says what is missing
+        raise ApiError(404, f"robot {robot_id} has no live map yet (waiting for a snapshot)")
+    v, bounds, region = found
+    if bounds.width == 0 or bounds.height == 0:
         raise ApiError(404, f"robot {robot_id} has no known cells yet")
-    box = region_of(r.box, r.cell_size, (x0, y0, x1, y1), settings.max_region_cells)
-    etag = live_etag(live, "cells", tuple(box), wants_msgpack(request))
+    etag = etag_of(
+        "live", v.robot_id, v.map_id, v.generation, "cells", tuple(region.box), wants_msgpack(request)
+    )
     if (unchanged := not_modified(request, etag, False)) is not None:
         return unchanged
-    v = live.view
     meta = {"robot_id": robot_id, "map_id": v.map_id, "seq": v.seq, "frame_id": v.frame_id}
-    return await cells_response(request, r.crop(box), meta, etag, False)
+    return await cells_response(request, region, meta, etag, False)
