@@ -280,3 +280,66 @@ def test_an_archive_carries_on_after_the_server_crashed_and_came_back(own_server
     finally:
         first.close()
         second.close()
+
+
+def test_migration_2_turns_tile_rows_per_version_into_runs_and_loses_nothing(postgres_url: str) -> None:
+    import numpy as np
+
+    from himm.export.raster import raster_of
+    from himm.mapping.grid import HistogramGrid
+    from himm_services.archive.encoding import digest, hash_tiles
+
+    old = PostgresRepository(postgres_url, migrations=MIGRATIONS[:1])  # tile rows per version
+    grid = HistogramGrid()
+    grid.apply_delta(np.random.default_rng(4).integers(-100, 100, (2000, 2)), [5] * 2000)
+    rasters = []
+    sql(old, "INSERT INTO maps VALUES ('m1', 'r1', 'm1', 'map', 0.1, 1, 2, 2, NULL)")
+    for version in (1, 2):
+        if version == 2:
+            grid.apply_delta([(3, 3)], [15])
+        raster = raster_of(grid.dense())
+        rasters.append(raster)
+        hashed = hash_tiles(raster)
+        box = raster.box
+        sql(
+            old,
+            "INSERT INTO versions VALUES (?, ?, 1, ?, 1, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+            "m1",
+            version,
+            version,
+            box.ix0,
+            box.iy0,
+            box.ix1,
+            box.iy1,
+            raster.known_count(),
+            raster.occupied_count(),
+            len(hashed.placed),
+            digest(hashed.raw),
+            hashed.content,
+        )
+        for key, data in hashed.compressed().items():
+            sql(old, "INSERT INTO blobs VALUES (?, ?) ON CONFLICT DO NOTHING", key, data)
+        for tx, ty, key in hashed.placed:
+            sql(old, "INSERT INTO tiles VALUES (?, ?, ?, ?, ?)", "m1", version, tx, ty, key)
+    old.close()
+    repo = PostgresRepository(postgres_url)
+    try:
+        assert repo.schema_version == SCHEMA_VERSION
+        for version, raster in zip((1, 2), rasters, strict=True):
+            _, loaded = repo.load_raster("m1", version)
+            assert np.array_equal(loaded.state, raster.state) and loaded.box == raster.box
+        per_version = len(hash_tiles(rasters[1]).placed)
+        assert scalar(repo, "SELECT count(*) FROM tiles WHERE until_version IS NULL") == per_version
+        # the current version's cells again: nothing to write; one more cell: one more row
+        from himm_services.archive.storage import NewVersion
+
+        assert repo.write_version(NewVersion("m1", "r1", "map", 3, 3, rasters[1])) is None
+        grid.apply_delta([(3, 4)], [9])
+        record = repo.write_version(NewVersion("m1", "r1", "map", 3, 3, raster_of(grid.dense())))
+        assert record is not None and record.version == 3
+        assert scalar(repo, "SELECT count(*) FROM tiles WHERE first_version = 3") == 1
+        assert repo.prune_versions("m1", [1, 2]) == [1, 2]
+        assert np.array_equal(repo.load_raster("m1", 3)[1].state, raster_of(grid.dense()).state)
+        assert scalar(repo, "SELECT count(*) FROM tiles") == per_version
+    finally:
+        repo.close()
