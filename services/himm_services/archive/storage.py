@@ -581,20 +581,24 @@ class SQLiteRepository(SqlReads):
     def write_version(self, new: NewVersion, now_ns: int | None = None) -> VersionRecord | None:
         now = now_ns if now_ns is not None else time.time_ns()
         given = new.as_tiles()
+        # Hashing and compressing a whole map takes a while: done against a read of the
+        # current version, outside the write lock, and redone inside only if another
+        # version was written meanwhile (versions are immutable: same number, same rows).
+        with self._read() as reader:
+            seen = self._map_state(reader, new)
+            plan = self._plan(reader, new, given, seen)
+            compressed = plan.compressed(plan.raw.keys() - self._stored(reader, list(plan.raw)))
+        if plan.same_as(previous_version(seen)):
+            return None
         with self._write() as conn:
             current = self._map_state(conn, new)
-            previous = previous_version(current)
-            plan = plan_write(
-                given,
-                previous,
-                lambda keys: self._current_rows(conn, new.map_id, keys),
-                lambda hashes: self._blob_states(conn, hashes),
-            )
-            if plan.same_as(previous):
-                return None
+            if (current.version if current else None) != (seen.version if seen else None):
+                plan = self._plan(conn, new, given, current)
+                if plan.same_as(previous_version(current)):
+                    return None
             version = 1 if current is None else current.version + 1
             record = replace(new_version_record(new, now, plan), version=version)
-            self._store_blobs(conn, plan)
+            self._store_blobs(conn, plan, compressed)
             self._save_map(conn, new, version, now)
             r, box = record, record.bounds
             conn.execute(
@@ -685,10 +689,19 @@ class SQLiteRepository(SqlReads):
                 out[bytes(h)] = zlib.decompress(data)
         return out
 
+    def _plan(
+        self, conn: sqlite3.Connection, new: NewVersion, given: VersionTiles, current: VersionRecord | None
+    ) -> VersionPlan:
+        return plan_write(
+            given,
+            previous_version(current),
+            lambda keys: self._current_rows(conn, new.map_id, keys),
+            lambda hashes: self._blob_states(conn, hashes),
+        )
+
     @staticmethod
-    def _store_blobs(conn: sqlite3.Connection, plan: VersionPlan) -> None:
-        """Store the plan's new blobs that are not stored yet (compressing only those)."""
-        keys = list(plan.raw)
+    def _stored(conn: sqlite3.Connection, keys: list[bytes]) -> set[bytes]:
+        """Which of these blobs are stored."""
         present: set[bytes] = set()
         for i in range(0, len(keys), 500):
             chunk = keys[i : i + 500]
@@ -698,9 +711,19 @@ class SQLiteRepository(SqlReads):
                     f"SELECT hash FROM blobs WHERE hash IN ({','.join('?' * len(chunk))})", chunk
                 ).fetchall()
             )
+        return present
+
+    def _store_blobs(
+        self, conn: sqlite3.Connection, plan: VersionPlan, compressed: dict[bytes, bytes]
+    ) -> None:
+        """Store the plan's new blobs that are not stored yet (``compressed`` has most of
+        them compressed already; the others are compressed now)."""
+        stored = self._stored(conn, list(plan.raw))
+        missing = [k for k in plan.raw if k not in stored]
+        late = plan.compressed(k for k in missing if k not in compressed)
         conn.executemany(
             "INSERT OR IGNORE INTO blobs (hash, data) VALUES (?, ?)",
-            list(plan.compressed(k for k in keys if k not in present).items()),
+            [(k, compressed[k] if k in compressed else late[k]) for k in missing],
         )
 
     # ------------------------------------------------------------------ reads (and SqlReads)
