@@ -75,6 +75,18 @@ def _add_archive(benches: Subcommands) -> None:
         default=3,
         help="wrk's time per row of the comparison with a static file server (nginx) [s] (3)",
     )
+    parser.add_argument(
+        "--backends",
+        type=_archive_backends,
+        default=("sqlite", "postgresql"),
+        help="storage backends to measure, in turn (default sqlite,postgresql)",
+    )
+    parser.add_argument(
+        "--database-url",
+        metavar="URL",
+        help="an empty PostgreSQL database for the postgresql backend (default: a throwaway server of "
+        "the PostgreSQL binaries installed here; skipped, with the reason, where there are none)",
+    )
     add_update_readme(parser, "also rewrite the archive table in README.md")
     parser.set_defaults(handler=_bench_archive)
 
@@ -101,6 +113,14 @@ def _add_stack(benches: Subcommands) -> None:
     )
     add_update_readme(parser, "also rewrite the stack table in this README.md")
     parser.set_defaults(handler=_bench_stack)
+
+
+def _archive_backends(text: str) -> tuple[str, ...]:
+    names = tuple(part.strip() for part in text.split(",") if part.strip())
+    known = ("sqlite", "postgresql")
+    if not names or any(name not in known for name in names) or len(set(names)) != len(names):
+        raise argparse.ArgumentTypeError(f"expected some of {','.join(known)}, got {text!r}")
+    return names
 
 
 def _robot_steps(text: str) -> list[int]:
@@ -131,7 +151,13 @@ def _bench_sim(args: argparse.Namespace) -> int:
 def _bench_archive(args: argparse.Namespace) -> int:
     from himm_services.tools.bench import archive
 
-    result = archive.run(requests=args.requests, cold=args.cold, seconds=args.seconds)
+    result = archive.run(
+        requests=args.requests,
+        cold=args.cold,
+        seconds=args.seconds,
+        backends=args.backends,
+        database_url=args.database_url,
+    )
     return report(args, result, "bench-archive", archive.readme_section)
 
 

@@ -1,9 +1,11 @@
 """``himm bench archive``: latency and throughput of the map archive's REST API.
 
-The benchmark seeds a fresh data directory with a synthetic 1000 x 1000-cell map
+For each storage backend in turn (SQLite, then PostgreSQL: the database given, or a
+throwaway server of the PostgreSQL binaries installed here, or skipped with the
+reason), the benchmark seeds a fresh store with a synthetic 1000 x 1000-cell map
 (10 cm cells: a 100 m x 100 m floor with walls, pillars, unknown rooms and CV noise)
-in ``versions`` versions, starts ``python -m himm_services.archive.service`` on a free
-loopback port (its zenoh session isolated on a loopback port of its own), and
+in ``versions`` versions, starts ``python -m himm_services.archive.service`` on it on
+a free loopback port (its zenoh session isolated on a loopback port of its own), and
 measures with httpx, 1 and 8 concurrent clients (threads, one keep-alive connection
 each):
 
@@ -23,7 +25,9 @@ Per scenario and client count: ``p50_ms``, ``p99_ms`` (of per-request latencies)
 1000 x 1000 PNG p99 <= 100 ms (cold, 1 and 8 clients; cached, 8 clients); the region
 >= 500 requests/s with 8 clients. Client and server share the machine's cores.
 
-``static`` is the limit those figures are held against, in the same run: nginx (one
+The floors hold for every backend; one not measured meets none.
+
+``static`` is the limit the first backend's figures are held against, in the same run: nginx (one
 worker, as the archive is one process) serving the *same bytes* from files (the cached
 PNG, and the region answers), loaded by ``wrk`` (1 and 8 connections, each one
 keep-alive connection) exactly as the archive is, for ``png_cached`` and ``region`` (a
@@ -49,9 +53,10 @@ import sys
 import tempfile
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import httpx
 import numpy as np
@@ -76,6 +81,8 @@ FLOORS = {
 GOALS = {"png_cached_8_vs_static": 0.25, "region_8_vs_static": 0.25}
 #: Random region windows the region scenarios take in turn.
 REGION_PATHS = 64
+#: The storage backends measured, in this order (the first is held against the static server).
+BACKENDS = ("sqlite", "postgresql")
 #: Runs of each server per row of the static comparison (the best of each is compared).
 ROUNDS = 2
 
@@ -100,12 +107,15 @@ def synthetic_raster(seed: int = 0, size: int = SIZE) -> MapRaster:
     return MapRaster(states_of(cv, known), -size // 2, -size // 2, 0.1)
 
 
-def seed_archive(data_dir: Path, versions: int) -> None:
-    """Write ``versions`` versions of the synthetic map (each slightly different)."""
-    from himm_services.archive.service import DATABASE_NAME
-    from himm_services.archive.storage import NewVersion, SQLiteRepository
+def seed_archive(data_dir: Path, versions: int, database_url: str | None = None) -> None:
+    """Write ``versions`` versions of the synthetic map (each slightly different), into
+    SQLite in ``data_dir`` or, with ``database_url``, into that database."""
+    from himm_services.archive.backends import open_repository
+    from himm_services.archive.settings import ArchiveSettings
+    from himm_services.archive.storage import NewVersion
 
-    repo = SQLiteRepository(data_dir / DATABASE_NAME)
+    settings = ArchiveSettings(data_dir=data_dir, database_url=database_url)
+    repo = open_repository(settings)
     try:
         base = synthetic_raster()
         rng = np.random.default_rng(1)
@@ -123,7 +133,7 @@ def seed_archive(data_dir: Path, versions: int) -> None:
 
 
 class _Server:
-    def __init__(self, data_dir: Path) -> None:
+    def __init__(self, data_dir: Path, database_url: str | None = None) -> None:
         self.port = free_port()
         self.url = f"http://127.0.0.1:{self.port}"
         env = {k: v for k, v in os.environ.items() if not k.startswith("HIMM_")}
@@ -140,6 +150,8 @@ class _Server:
                 "HIMM_VERSION_INTERVAL_S": "3600",
             }
         )
+        if database_url is not None:
+            env["HIMM_DATABASE_URL"] = database_url
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "himm_services.archive.service"],
             env=env,
@@ -442,7 +454,12 @@ def _static_comparison(
 
 
 def run(
-    requests: int = 400, cold: int = 40, data_dir: Path | None = None, seconds: int = 3
+    requests: int = 400,
+    cold: int = 40,
+    data_dir: Path | None = None,
+    seconds: int = 3,
+    backends: tuple[str, ...] = BACKENDS,
+    database_url: str | None = None,
 ) -> dict[str, Any]:
     """Measure and return the figures as a JSON-ready dict.
 
@@ -450,35 +467,159 @@ def run(
         requests: requests per client count for the cached, region and 304 scenarios.
         cold: cold PNG requests per client count (so ``2 * cold`` versions are seeded).
         seconds: how long wrk loads each row of the static-server comparison [s].
+        backends: the storage backends to measure, in turn (:data:`BACKENDS`); the
+            static-server comparison is made against the first.
+        database_url: an empty PostgreSQL database to use; None: a throwaway server of
+            the PostgreSQL binaries installed here, or that backend skipped with the reason.
     """
+    unknown = set(backends) - set(BACKENDS)
+    if unknown or not backends:
+        raise ValueError(f"backends: expected some of {', '.join(BACKENDS)}, got {', '.join(backends)}")
+    results: dict[str, dict[str, Any]] = {}
+    static: dict[str, Any] = {"skipped": "no backend was measured"}
+    with progress.bar(5 * len(backends), "bench archive", unit="scenario") as bar:
+        for i, backend in enumerate(backends):
+            with _backend_database(backend, database_url) as url:
+                if isinstance(url, _Skipped):
+                    results[backend] = {"skipped": url.reason}
+                    bar.update(5)
+                    continue
+                figures, compared = _measure_backend(
+                    data_dir, url, requests, cold, seconds, compare=i == 0, done=bar.update
+                )
+                results[backend] = figures
+                if i == 0:
+                    static = compared
+    return _result(results, static, requests, cold)
+
+
+class _Skipped(NamedTuple):
+    reason: str
+
+
+@contextmanager
+def _backend_database(backend: str, database_url: str | None) -> Iterator[str | None | _Skipped]:
+    """The backend's database: None for SQLite (a file in the data directory), the URL of
+    an empty PostgreSQL database (the one given, or on a throwaway server), or why not."""
+    if backend == "sqlite":
+        yield None
+        return
+    if database_url is not None:
+        yield database_url
+        return
+    from himm_services.tools.postgres_server import PostgresServer, ServerError, find_binaries
+
+    binaries = find_binaries()
+    if binaries is None:
+        yield _Skipped(
+            "no PostgreSQL server: give --database-url postgresql://... (an empty database) or install "
+            "the PostgreSQL binaries (apt-get install postgresql) for a throwaway one"
+        )
+        return
+    server = PostgresServer(binaries, free_port())
+    try:
+        try:
+            server.start()
+        except (ServerError, KeyError) as exc:
+            yield _Skipped(f"the throwaway PostgreSQL server did not start: {exc}")
+            return
+        yield server.new_database()
+    finally:
+        server.stop()
+
+
+def _measure_backend(
+    data_dir: Path | None,
+    database_url: str | None,
+    requests: int,
+    cold: int,
+    seconds: int,
+    compare: bool,
+    done: Callable[[int], object],
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Seed the backend, start an archive on it and measure: (figures, static comparison)."""
     with tempfile.TemporaryDirectory(prefix="himm-bench-archive-") as tmp:
         root = data_dir or Path(tmp)
         t0 = time.perf_counter()
-        seed_archive(root, 2 * cold + 1)
+        seed_archive(root, 2 * cold + 1, database_url)
         seed_s = time.perf_counter() - t0
-        server = _Server(root)
+        server = _Server(root, database_url)
         try:
             server.wait()
-            with progress.bar(5, "bench archive", unit="scenario") as bar:
-                return _run(server.url, requests, cold, seed_s, bar.update, seconds, server.proc.pid)
+            figures, static = _run(server.url, requests, cold, done, seconds, server.proc.pid, compare)
         finally:
             server.stop()
+    figures["seed_s"] = round(seed_s, 2)
+    return figures, static
+
+
+def _result(
+    results: dict[str, dict[str, Any]], static: dict[str, Any], requests: int, cold: int
+) -> dict[str, Any]:
+    """The JSON of the run: each backend's figures, the comparison, the floors judged."""
+    first = next(iter(results))
+    measured: dict[str, dict[str, float | None]] = {}
+    for backend, figures in results.items():
+        measured[backend] = {
+            key: _scenario_figure(figures, key) for key in FLOORS if not key.endswith("_vs_static")
+        }
+    measured[first]["png_cached_8_vs_static"] = _judged(static, "png_cached")
+    measured[first]["region_8_vs_static"] = _judged(static, "region")
+    # A figure not measured (no nginx, no wrk to load it, no PostgreSQL) meets no floor.
+    meets = all(
+        (v := values[k]) is not None and (v <= FLOORS[k] if k.endswith("_ms") else v >= FLOORS[k])
+        for values in measured.values()
+        for k in values
+    )
+    png_bytes = next((f["png_bytes"] for f in results.values() if "png_bytes" in f), None)
+    return {
+        "benchmark": "archive",
+        "workload": {
+            "map_cells": [SIZE, SIZE],
+            "png_bytes": png_bytes,
+            "region_cells": [100, 100],
+            "cold_requests": cold,
+            "requests": requests,
+        },
+        "backends": results,
+        "static": {"backend": first, **static},
+        "measured": measured,
+        "floors": FLOORS,
+        "goals": GOALS,
+        "meets_floors": meets,
+        "machine": machine(
+            note="clients and servers share the machine's cores",
+            load_average_1m=round(os.getloadavg()[0], 2),
+        ),
+    }
+
+
+def _scenario_figure(figures: dict[str, Any], key: str) -> float | None:
+    """The figure a floor key names (``png_cold_8_p99_ms``: png_cold, 8 clients, p99_ms)."""
+    if "skipped" in figures:
+        return None
+    match = re.fullmatch(r"(\w+?)_(1|8)_(p99_ms|requests_per_s)", key)
+    if match is None:
+        raise KeyError(key)
+    value: float = figures[match[1]][match[2]][match[3]]
+    return value
 
 
 def _run(
     url: str,
     requests: int,
     cold: int,
-    seed_s: float,
     done: Callable[[int], object] = lambda n: None,
     seconds: int = 3,
     pid: int | None = None,
-) -> dict[str, Any]:
-    """The four scenarios against the archive at ``url`` (process ``pid``), then the
-    static-server comparison; ``done(1)`` after each."""
+    compare: bool = True,
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The four scenarios against the archive at ``url`` (process ``pid``), then (if
+    ``compare``) the static-server comparison; ``done(1)`` after each. Returns the
+    scenarios' figures and the comparison."""
     rng = np.random.default_rng(2)
     base = f"/maps/{MAP_ID}"
-    figures: dict[str, dict[str, Any]] = {}
+    figures: dict[str, Any] = {}
     # cold: versions 2 .. 2 * cold + 1, each once; 1 client first, then 8
     cold_paths = [f"{base}/image.png?version={v}" for v in range(2, 2 * cold + 2)]
     figures["png_cold"] = {
@@ -509,6 +650,10 @@ def _run(
         for n in ("1", "8")
     }
     done(1)
+    figures["png_bytes"] = png_bytes
+    if not compare:
+        done(1)
+        return figures, {}
     # The static server gets the very bytes the archive answers: the picture, and each
     # region window's JSON, fetched once here.
     region_paths = [region() for _ in range(REGION_PATHS)]
@@ -527,40 +672,7 @@ def _run(
             pid,
         )
     done(1)
-    measured: dict[str, float | None] = {
-        "png_cold_1_p99_ms": figures["png_cold"]["1"]["p99_ms"],
-        "png_cold_8_p99_ms": figures["png_cold"]["8"]["p99_ms"],
-        "png_cached_8_p99_ms": figures["png_cached"]["8"]["p99_ms"],
-        "region_8_requests_per_s": figures["region"]["8"]["requests_per_s"],
-        "png_cached_8_vs_static": _judged(static, "png_cached"),
-        "region_8_vs_static": _judged(static, "region"),
-    }
-    # A figure not measured (no nginx, or no wrk to load it) meets no floor.
-    meets = all(
-        (v := measured[k]) is not None and (v <= floor if k.endswith("_ms") else v >= floor)
-        for k, floor in FLOORS.items()
-    )
-    return {
-        "benchmark": "archive",
-        "workload": {
-            "map_cells": [SIZE, SIZE],
-            "png_bytes": png_bytes,
-            "region_cells": [100, 100],
-            "cold_requests": cold,
-            "requests": requests,
-            "seed_s": round(seed_s, 2),
-        },
-        **figures,
-        "static": static,
-        "measured": measured,
-        "floors": FLOORS,
-        "goals": GOALS,
-        "meets_floors": meets,
-        "machine": machine(
-            note="clients and servers share the machine's cores",
-            load_average_1m=round(os.getloadavg()[0], 2),
-        ),
-    }
+    return figures, static
 
 
 def _judged(static: dict[str, Any], case: str) -> float | None:
@@ -579,8 +691,12 @@ _SCENARIOS = {
 }
 
 
+_BACKEND_NAMES = {"sqlite": "SQLite", "postgresql": "PostgreSQL"}
+
+
 def readme_section(result: dict[str, Any]) -> str:
-    """The README's archive-benchmark table for a result of :func:`run`."""
+    """The README's archive-benchmark table for a result of :func:`run`: each backend's
+    p50, p99 and requests/s side by side, then the comparison with a static server."""
     from himm_services.tools.readme import markdown_table
 
     floors = result["floors"]
@@ -590,25 +706,34 @@ def readme_section(result: dict[str, Any]) -> str:
         ("png_cached", "8"): f"p99 <= {floors['png_cached_8_p99_ms']:.0f} ms",
         ("region", "8"): f">= {floors['region_8_requests_per_s']:.0f} requests/s",
     }
-    rows = [
-        [
-            text,
-            clients,
-            result[scenario][clients]["p50_ms"],
-            result[scenario][clients]["p99_ms"],
-            f"{result[scenario][clients]['requests_per_s']:.0f}",
-            floor_of.get((scenario, clients), ""),
-        ]
-        for scenario, text in _SCENARIOS.items()
-        for clients in ("1", "8")
-    ]
+    measured = {b: f for b, f in result["backends"].items() if "skipped" not in f}
+    header = ["request", "clients"]
+    for backend in measured:
+        name = _BACKEND_NAMES.get(backend, backend)
+        header += [f"{name} p50 [ms]", f"{name} p99 [ms]", f"{name} requests/s"]
+    rows = []
+    for scenario, text in _SCENARIOS.items():
+        for clients in ("1", "8"):
+            row: list[object] = [text, clients]
+            for figures in measured.values():
+                f = figures[scenario][clients]
+                row += [f["p50_ms"], f["p99_ms"], f"{f['requests_per_s']:.0f}"]
+            rows.append([*row, floor_of.get((scenario, clients), "")])
     w = result["workload"]
     m = result["machine"]
+    seeds = ", ".join(f"{_BACKEND_NAMES.get(b, b)} {f['seed_s']} s" for b, f in measured.items())
+    skipped = "".join(
+        f" {_BACKEND_NAMES.get(b, b)}: skipped ({f['skipped']})."
+        for b, f in result["backends"].items()
+        if "skipped" in f
+    )
     return (
-        markdown_table(["request", "clients", "p50 [ms]", "p99 [ms]", "requests/s", "floor"], rows)
-        + f"\nA {w['map_cells'][0]} x {w['map_cells'][1]}-cell map in SQLite behind uvicorn, httpx clients "
-        f"(threads, keep-alive) on the same {m['cpus']} CPUs (load average {m.get('load_average_1m', '?')}); "
-        f"{w['cold_requests']} first renders and {w['requests']} other requests per row.\n\n"
+        markdown_table([*header, "floor"], rows)
+        + f"\nA {w['map_cells'][0]} x {w['map_cells'][1]}-cell map in {2 * w['cold_requests'] + 1} versions "
+        f"(written in {seeds}) behind uvicorn, each backend in turn, httpx clients (threads, keep-alive) on "
+        f"the same {m['cpus']} CPUs (load average {m.get('load_average_1m', '?')}); the PostgreSQL server is "
+        f"a throwaway one on this machine unless --database-url names one; {w['cold_requests']} first "
+        f"renders and {w['requests']} other requests per row.{skipped}\n\n"
         + _static_section(result)
         + f"\nFloors met: {result['meets_floors']}.\n"
     )
@@ -649,6 +774,7 @@ def _static_section(result: dict[str, Any]) -> str:
     ]
     return (
         markdown_table([*header, "floor"], rows)
-        + f"\nThe static server: {static['server']}; the client: {static['client']}, the archive and the "
-        "static server loaded in turn in the same run.\n"
+        + f"\nThe static server: {static['server']}; the client: {static['client']}, the archive (on "
+        f"{_BACKEND_NAMES.get(static['backend'], static['backend'])}) and the static server loaded in "
+        "turn in the same run.\n"
     )
