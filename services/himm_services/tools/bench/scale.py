@@ -10,7 +10,9 @@ on that map, with the real code paths:
   delta built (:func:`himm.mapping.replica.delta_since`), as the mapper service does per
   scan: the course-like route of :mod:`.workload` (the same scans at every extent, in
   the middle of the map, applied once before the timed passes so no tile is created
-  while timing); the median over passes of the mean per scan, in the thread's CPU time;
+  while timing); the median over passes of the mean per scan, in the thread's CPU time,
+  the passes taking turns over the extents; ``delta_ratio`` is the median of the
+  per-pass ratios of the largest extent's delta cost to the smallest's;
 * ``first_version_s``: the archive core writing the map's first version whole
   (:class:`~himm_services.archive.replicas.ArchiveCore` on a SQLite repository, the
   map handed to its replica directly instead of through a snapshot);
@@ -88,31 +90,41 @@ def synthetic_grid(extent_m: float, seed: int = 1) -> HistogramGrid:
     return grid
 
 
-def scan_costs(grid: HistogramGrid, scans: int, passes: int) -> tuple[float, float]:
-    """(apply, delta) CPU time per scan [us]: medians over ``passes`` of the mean."""
-    x, y, t, r = sonar_readings(24 * scans)
-    batches = [(x[i : i + 24], y[i : i + 24], t[i : i + 24], r[i : i + 24]) for i in range(0, 24 * scans, 24)]
-    point = grid.checkpoint()
-    seq = 0
-    for scan in batches:  # tiles the route needs exist before timing
-        grid.apply(*scan)
-        seq += 1
-        _, point = delta_since(grid, point, ROBOT, MAP_ID, seq, seq)
-    apply_us, delta_us = [], []
-    for _ in range(passes):
+class ScanPasses:
+    """The mapper's per-scan work on one grid: the route's scans applied and their deltas
+    built, one timed pass at a time (so passes on several grids can be interleaved)."""
+
+    def __init__(self, grid: HistogramGrid, scans: int) -> None:
+        x, y, t, r = sonar_readings(24 * scans)
+        self.grid: HistogramGrid | None = grid
+        self.batches = [
+            (x[i : i + 24], y[i : i + 24], t[i : i + 24], r[i : i + 24]) for i in range(0, 24 * scans, 24)
+        ]
+        self.point = grid.checkpoint()
+        self.seq = 0
+        self.apply_us: list[float] = []
+        self.delta_us: list[float] = []
+        for scan in self.batches:  # the tiles the route needs exist before timing
+            grid.apply(*scan)
+            self.seq += 1
+            _, self.point = delta_since(grid, self.point, ROBOT, MAP_ID, self.seq, self.seq)
+
+    def run(self) -> None:
+        """One timed pass: the mean CPU time per scan of the apply and of the delta [us]."""
+        grid = self.grid
+        assert grid is not None
         spent_apply = spent_delta = 0.0
-        for scan in batches:
+        for scan in self.batches:
             t0 = _clock()
             grid.apply(*scan)
             t1 = _clock()
-            seq += 1
-            _, point = delta_since(grid, point, ROBOT, MAP_ID, seq, seq)
+            self.seq += 1
+            _, self.point = delta_since(grid, self.point, ROBOT, MAP_ID, self.seq, self.seq)
             t2 = _clock()
             spent_apply += t1 - t0
             spent_delta += t2 - t1
-        apply_us.append(spent_apply / len(batches) * 1e6)
-        delta_us.append(spent_delta / len(batches) * 1e6)
-    return statistics.median(apply_us), statistics.median(delta_us)
+        self.apply_us.append(spent_apply / len(self.batches) * 1e6)
+        self.delta_us.append(spent_delta / len(self.batches) * 1e6)
 
 
 def archive_costs(grid: HistogramGrid, directory: Path, steps: int) -> dict[str, Any]:
@@ -214,36 +226,47 @@ def snapshot_measure() -> Callable[[float], dict[str, float]] | None:
 def run(
     extents: Sequence[float] = EXTENTS_M, scans: int = 1000, passes: int = 5, steps: int = 5
 ) -> dict[str, Any]:
-    """Every figure at every extent (see the module docstring), with the floors."""
+    """Every figure at every extent (see the module docstring), with the floors. The
+    timed scan passes take turns over the extents (pass 1 on each, pass 2 on each, ...),
+    so a shared machine's load falls on all of them alike."""
     measure = snapshot_measure()
     rows: list[dict[str, Any]] = []
-    for extent in progress.track(sorted(extents), len(extents), "extents", "map"):
+    runners: list[ScanPasses] = []
+    for extent in progress.track(sorted(extents), len(extents), "maps built", "map"):
         t0 = time.perf_counter()
         grid = synthetic_grid(extent)
         build_s = time.perf_counter() - t0
-        row: dict[str, Any] = {
-            "extent_m": extent,
-            "cells": int(round(extent / grid.cell_size) ** 2),
-            "tiles": grid.tile_count,
-            "build_s": round(build_s, 2),
-        }
-        scan_us, delta_us = scan_costs(grid, scans, passes)
-        row["scan_us"], row["delta_us"] = round(scan_us, 2), round(delta_us, 2)
+        rows.append(
+            {
+                "extent_m": extent,
+                "cells": int(round(extent / grid.cell_size) ** 2),
+                "tiles": grid.tile_count,
+                "build_s": round(build_s, 2),
+            }
+        )
+        runners.append(ScanPasses(grid, scans))
+    for _ in progress.track(range(passes), passes, "scan passes", "pass"):
+        for runner in runners:
+            runner.run()
+    ratios = [b / a for a, b in zip(runners[0].delta_us, runners[-1].delta_us, strict=True) if a > 0]
+    for row, runner in zip(rows, runners, strict=True):
+        row["scan_us"] = round(statistics.median(runner.apply_us), 2)
+        row["delta_us"] = round(statistics.median(runner.delta_us), 2)
+        assert runner.grid is not None
         with tempfile.TemporaryDirectory(prefix="himm-bench-scale-") as tmp:
-            row.update(archive_costs(grid, Path(tmp), steps))
-        del grid
-        snap = measure(extent) if measure is not None else {}
+            row.update(archive_costs(runner.grid, Path(tmp), steps))
+        runner.grid = None  # its memory back before the next map's archive figures
+        snap = measure(row["extent_m"]) if measure is not None else {}
         for key in SNAPSHOT_KEYS:
             row[key] = snap.get(key)
-        rows.append(row)
-    return _result(rows, measure is not None, scans, passes, steps)
+    return _result(rows, measure is not None, scans, passes, steps, ratios)
 
 
 def _result(
-    rows: list[dict[str, Any]], snapshots: bool, scans: int, passes: int, steps: int
+    rows: list[dict[str, Any]], snapshots: bool, scans: int, passes: int, steps: int, ratios: list[float]
 ) -> dict[str, Any]:
     small, large = rows[0], rows[-1]
-    delta_ratio = large["delta_us"] / small["delta_us"] if small["delta_us"] > 0 else None
+    delta_ratio = statistics.median(ratios) if ratios else None
     replicate = large.get("replicate_s")
     met = {
         "delta_ratio": delta_ratio is not None and delta_ratio <= FLOORS["delta_ratio_max"],
