@@ -211,6 +211,17 @@ class ReplicaRegistry:
             entry.live_cache = (entry.generation, raster)
             return LiveMap(view, raster)
 
+    def live_bounds(self, robot_id: str) -> tuple[CellBounds, float] | None:
+        """(box of the known cells, cell size [m]) of the robot's current grid, an empty box
+        if it knows no cell; None if it has no grid yet. Costs the tiles changed since the
+        box was last asked for, not the map (no copy)."""
+        with self.lock:
+            entry = self._entries.get(robot_id)
+            if entry is None or entry.replica.grid is None:
+                return None
+            grid = entry.replica.grid
+            return grid.bounds() or CellBounds(0, 0, 0, 0), grid.cell_size
+
     def live_region(
         self, robot_id: str, box_of: Callable[[CellBounds, float], CellBounds]
     ) -> tuple[RobotView, CellBounds, MapRaster] | None:

@@ -277,3 +277,21 @@ def test_later_versions_write_only_the_tiles_changed_since_the_last(setup) -> No
     core.on_delta(delta, 50.0)
     core.due_versions(50.0)  # a deleted map is not archived again
     assert repo.get_map(map_id) is None
+
+
+def test_live_bounds_and_regions_read_the_replica_without_copying_it(setup) -> None:
+    from himm.mapping.grid import CellBounds
+
+    core, repo, registry, counters = setup
+    assert registry.live_bounds("r1") is None and registry.live_region("r1", lambda b, s: b) is None
+    mapper = archived_once(core)
+    box = CellBounds(-5, -7, 13, 4)
+    for step in range(3):
+        delta = mapper.delta()
+        core.on_delta(delta, 1.0 + step)
+        whole = registry.live("r1")
+        assert whole is not None
+        assert registry.live_bounds("r1") == (whole.raster.box, 0.1) == (mapper.grid.bounds(), 0.1)
+        view, bounds, region = registry.live_region("r1", lambda b, s: box)
+        assert bounds == whole.raster.box and view.generation == whole.view.generation
+        assert region.box == box and np.array_equal(region.state, whole.raster.crop(box).state)

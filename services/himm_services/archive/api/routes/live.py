@@ -59,7 +59,11 @@ def live_etag(live: LiveMap, *parts: object) -> str:
 
 
 async def live_picture(registry: ReplicaRegistry, robot_id: str, limit: int) -> LiveMap:
-    """The robot's live grid (looked up off the event loop) if it is within the picture limit."""
+    """The robot's live grid (looked up off the event loop) if it is within the picture limit
+    (checked on its bounds first: a grid over the limit is refused before it is copied)."""
+    found = await run_in_threadpool(registry.live_bounds, robot_id)
+    if found is not None:
+        check_picture(found[0], limit)
     live = await run_in_threadpool(live_of, registry, robot_id)
     check_picture(live.raster.box, limit)
     return live

@@ -116,6 +116,9 @@ class LiveStreams:
             cached = self._frames.get(robot_id)
             if cached is not None and cached.generation == view.generation:
                 return cached
+            found = registry.live_bounds(robot_id)  # over the limit: refused before any copy
+            if found is not None:
+                check_picture(found[0], limit_cells)
             live = registry.live(robot_id)
             if live is None:
                 return None

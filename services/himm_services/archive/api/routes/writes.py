@@ -58,10 +58,10 @@ def post_goal(robot_id: RobotId, goal: GoalIn, context: ContextDep) -> GoalOut:
 def _check_reach(context: ContextDep, robot_id: str, goal: GoalIn) -> None:
     """A 422 for a goal farther than ``HIMM_MAX_GOAL_DISTANCE_M`` from the robot's live
     map (the robot is on its map; the planner refuses such a goal too)."""
-    live = context.registry.live(robot_id)
-    if live is None:
+    found = context.registry.live_bounds(robot_id)  # the box only: no copy of the grid
+    if found is None:
         return
-    box, s = live.raster.box, live.raster.cell_size
+    box, s = found
     dx = max(box.ix0 * s - goal.x_m, 0.0, goal.x_m - box.ix1 * s)
     dy = max(box.iy0 * s - goal.y_m, 0.0, goal.y_m - box.iy1 * s)
     away = math.hypot(dx, dy)
