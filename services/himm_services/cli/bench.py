@@ -1,4 +1,4 @@
-"""``himm bench mapper|sim|archive|stack|fleet``: benchmarks that print their figures."""
+"""``himm bench mapper|sim|archive|stack|scale|fleet``: benchmarks that print their figures."""
 
 from __future__ import annotations
 
@@ -22,6 +22,7 @@ def add_parsers(commands: Subcommands) -> None:
     _add_sim(benches)
     _add_archive(benches)
     _add_stack(benches)
+    _add_scale(benches)
     _add_fleet(benches)
 
 
@@ -76,6 +77,18 @@ def _add_archive(benches: Subcommands) -> None:
         default=3,
         help="wrk's time per row of the comparison with a static file server (nginx) [s] (3)",
     )
+    parser.add_argument(
+        "--backends",
+        type=_archive_backends,
+        default=("sqlite", "postgresql"),
+        help="storage backends to measure, in turn (default sqlite,postgresql)",
+    )
+    parser.add_argument(
+        "--database-url",
+        metavar="URL",
+        help="an empty PostgreSQL database for the postgresql backend (default: a throwaway server of "
+        "the PostgreSQL binaries installed here; skipped, with the reason, where there are none)",
+    )
     add_update_readme(parser, "also rewrite the archive table in README.md")
     parser.set_defaults(handler=_bench_archive)
 
@@ -102,6 +115,47 @@ def _add_stack(benches: Subcommands) -> None:
     )
     add_update_readme(parser, "also rewrite the stack table in this README.md")
     parser.set_defaults(handler=_bench_stack)
+
+
+def _add_scale(benches: Subcommands) -> None:
+    parser = benches.add_parser(
+        "scale",
+        help="per-scan delta, version write, region read and snapshot cost at 10, 100 and 1000 m explored",
+    )
+    add_json(parser)
+    parser.add_argument(
+        "--extents",
+        type=_extents,
+        default=[10.0, 100.0, 1000.0],
+        help="explored extents [m], comma-separated (default 10,100,1000)",
+    )
+    parser.add_argument(
+        "--scans", type=positive_int, default=1000, help="scans per timed pass (default 1000)"
+    )
+    parser.add_argument("--passes", type=positive_int, default=5, help="timed passes; the median (default 5)")
+    parser.add_argument(
+        "--steps", type=positive_int, default=5, help="one-tile versions written per extent (default 5)"
+    )
+    add_update_readme(parser, "also rewrite the scale table in this README.md")
+    parser.set_defaults(handler=_bench_scale)
+
+
+def _extents(text: str) -> list[float]:
+    try:
+        extents = [float(part) for part in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated metres, got {text!r}") from None
+    if not extents or min(extents) < 1.0 or max(extents) > 2000.0:
+        raise argparse.ArgumentTypeError(f"expected extents in 1..2000 m, got {text!r}")
+    return extents
+
+
+def _archive_backends(text: str) -> tuple[str, ...]:
+    names = tuple(part.strip() for part in text.split(",") if part.strip())
+    known = ("sqlite", "postgresql")
+    if not names or any(name not in known for name in names) or len(set(names)) != len(names):
+        raise argparse.ArgumentTypeError(f"expected some of {','.join(known)}, got {text!r}")
+    return names
 
 
 def _add_fleet(benches: Subcommands) -> None:
@@ -152,7 +206,13 @@ def _bench_sim(args: argparse.Namespace) -> int:
 def _bench_archive(args: argparse.Namespace) -> int:
     from himm_services.tools.bench import archive
 
-    result = archive.run(requests=args.requests, cold=args.cold, seconds=args.seconds)
+    result = archive.run(
+        requests=args.requests,
+        cold=args.cold,
+        seconds=args.seconds,
+        backends=args.backends,
+        database_url=args.database_url,
+    )
     return report(args, result, "bench-archive", archive.readme_section)
 
 
@@ -161,6 +221,13 @@ def _bench_stack(args: argparse.Namespace) -> int:
 
     result = stack.run(steps=tuple(args.steps), window=args.window, repeats=args.repeats)
     return report(args, result, "bench-stack", stack.readme_section)
+
+
+def _bench_scale(args: argparse.Namespace) -> int:
+    from himm_services.tools.bench import scale
+
+    result = scale.run(extents=args.extents, scans=args.scans, passes=args.passes, steps=args.steps)
+    return report(args, result, "bench-scale", scale.readme_section)
 
 
 def _bench_fleet(args: argparse.Namespace) -> int:

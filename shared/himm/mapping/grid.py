@@ -14,11 +14,15 @@ of the same rule.
 Change tracking: :meth:`HistogramGrid.checkpoint` returns a point in the grid's
 history; :meth:`HistogramGrid.changes_since` returns every cell changed after it, as
 (cells, values). A replica that applies those deltas in order with
-:meth:`HistogramGrid.apply_delta` holds an identical grid (CVs and known cells).
+:meth:`HistogramGrid.apply_delta` holds an identical grid (CVs and known cells). A
+journal of the tiles changed in each epoch makes both :meth:`~HistogramGrid.changes_since`
+and :meth:`~HistogramGrid.changed_tiles_since` (what the archive writes a version from)
+cost the change, not the map.
 """
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -30,6 +34,7 @@ from himm.mapping.certainty import MAX_COORDINATE, PERMANENT_CV, HimmParams
 
 FloatArray = npt.NDArray[np.float64]
 CellArray = npt.NDArray[np.int32]  # shape (n, 2): columns ix, iy
+TileArray = npt.NDArray[np.int64]  # shape (n, 2): columns tx, ty
 ValueArray = npt.NDArray[np.uint8]
 
 #: Largest span of the tile directory per axis, in tiles (64 cells each): 8192 tiles
@@ -143,6 +148,7 @@ class HistogramGrid:
         )
         self.readings_applied = 0
         self.readings_rejected = 0
+        self._bounds_cache: tuple[int, CellBounds | None] | None = None  # (checkpoint, box then)
 
     # ------------------------------------------------------------------ properties
     @property
@@ -209,11 +215,13 @@ class HistogramGrid:
     def increment(self, ix: int, iy: int) -> int:
         """Increment one cell by I+ (with the GRO if on); returns its new CV."""
         slot = self._tile_for_cell(ix, iy)
+        self._journal_room()
         return int(kernels.increment_cell(self._index, self._cells, self._stamps, self._params, slot, ix, iy))
 
     def decrement(self, ix: int, iy: int) -> int:
         """Decrement one cell by I- (floor 0); returns its new CV."""
         slot = self._tile_for_cell(ix, iy)
+        self._journal_room()
         return int(kernels.decrement_cell(self._index, self._cells, self._stamps, self._params, slot, ix, iy))
 
     def cv(self, ix: int, iy: int) -> int:
@@ -234,23 +242,43 @@ class HistogramGrid:
         states = self._region_states(ix0, iy0, ix1, iy1)
         return np.where(states > 0, states - 1, 0).astype(np.uint8)
 
+    def states(self, ix0: int, iy0: int, ix1: int, iy1: int) -> ValueArray:
+        """States of the box (0 unknown, CV + 1 known), laid out like :meth:`region`; reads
+        only the tiles the box meets."""
+        return self._region_states(ix0, iy0, ix1, iy1)
+
     def known_region(self, ix0: int, iy0: int, ix1: int, iy1: int) -> npt.NDArray[np.bool_]:
         """Known-cell mask of the box, laid out like :meth:`region`."""
         return self._region_states(ix0, iy0, ix1, iy1) > 0
 
     def bounds(self) -> CellBounds | None:
-        """Smallest half-open box holding every known cell, or None if none is known."""
-        n = self.tile_count
-        if n == 0:
+        """Smallest half-open box holding every known cell, or None if none is known.
+
+        Known cells never become unknown, so the box only grows: after the first call it
+        is the last box grown by the tiles changed since (a checkpoint of its own), and
+        costs the change, not the map."""
+        cached = self._bounds_cache
+        if cached is None:
+            box = self._bounds_of(np.arange(self.tile_count))
+        else:
+            point, box = cached
+            grown = self._bounds_of(kernels.changed_slots(point, self._index))
+            box = grown if box is None else box if grown is None else _union(box, grown)
+        self._bounds_cache = (self.checkpoint(), box)
+        return box
+
+    def _bounds_of(self, slots: npt.NDArray[np.int64]) -> CellBounds | None:
+        """The box of the known cells of these tiles, or None if they have none."""
+        if slots.size == 0:
             return None
-        occupied = self._cells[:n] > 0
-        has_any = occupied.reshape(n, -1).any(axis=1)
+        occupied = self._cells[slots] > 0
+        has_any = occupied.reshape(slots.size, -1).any(axis=1)
         if not has_any.any():
             return None
-        slots = np.nonzero(has_any)[0]
-        rows = np.any(occupied[slots], axis=2)  # (k, TILE) over ly
-        cols = np.any(occupied[slots], axis=1)  # (k, TILE) over lx
-        base = self._table()[slots, : kernels.T_Y + 1] << kernels.TILE_SHIFT
+        occupied = occupied[has_any]
+        rows = np.any(occupied, axis=2)  # (k, TILE) over ly
+        cols = np.any(occupied, axis=1)  # (k, TILE) over lx
+        base = self._table()[slots[has_any], : kernels.T_Y + 1] << kernels.TILE_SHIFT
         ly_lo = rows.argmax(axis=1)
         ly_hi = kernels.TILE - 1 - rows[:, ::-1].argmax(axis=1)
         lx_lo = cols.argmax(axis=1)
@@ -317,10 +345,35 @@ class HistogramGrid:
         return point
 
     def changes_since(self, point: int) -> tuple[CellArray, ValueArray]:
-        """Cells changed (CV, or first observed) after ``point``, with their current CVs."""
+        """Cells changed (CV, or first observed) after ``point``, with their current CVs.
+
+        Costs the tiles changed since ``point``, whatever the map's size (the tile journal)."""
+        self._check_point(point)
+        return kernels.collect_changes(point, self._index, self._cells, self._stamps)
+
+    def changed_tiles_since(self, point: int) -> TileArray:
+        """Tiles (tx, ty) with a cell changed after ``point``, as int64[n, 2] (a tile covers
+        cells ``tx * 64 .. tx * 64 + 63`` and likewise in y); costs the change, not the map."""
+        self._check_point(point)
+        slots = kernels.changed_slots(point, self._index)
+        return self._table()[slots, : kernels.T_Y + 1].copy()
+
+    def tile_states(self, tx: int, ty: int) -> ValueArray | None:
+        """A copy of tile (tx, ty)'s states (uint8[64, 64], row = ly, column = lx; 0 unknown,
+        CV + 1 known), or None if the grid never created it."""
+        slot = self._slot(tx, ty)
+        return self._cells[slot].copy() if slot >= 0 else None
+
+    def tiles(self) -> Iterator[tuple[int, int, ValueArray]]:
+        """Every tile holding a known cell as (tx, ty, states copy), in slot order."""
+        n = self.tile_count
+        table = self._table()
+        for slot in np.nonzero(self._cells[:n].reshape(n, -1).any(axis=1))[0]:
+            yield int(table[slot, kernels.T_X]), int(table[slot, kernels.T_Y]), self._cells[slot].copy()
+
+    def _check_point(self, point: int) -> None:
         if not 0 <= point < self._epoch:
             raise ValueError(f"unknown checkpoint {point}; the newest is {self._epoch - 1}")
-        return kernels.collect_changes(point, self._index, self._cells, self._stamps)
 
     def apply_delta(self, cells: npt.ArrayLike, values: npt.ArrayLike) -> None:
         """Set the given cells to the given CVs and mark them known (a replica's update)."""
@@ -383,7 +436,28 @@ class HistogramGrid:
 
     def _table(self) -> npt.NDArray[np.int64]:
         """The tile table, a view of the index: ``[slot]`` -> (tx, ty, newest stamp)."""
-        return self._index[int(self._index[kernels.I_TABLE]) :].reshape(-1, kernels.TABLE_WORDS)
+        index = self._index
+        return index[int(index[kernels.I_TABLE]) : int(index[kernels.I_JOURNAL])].reshape(
+            -1, kernels.TABLE_WORDS
+        )
+
+    def _journal(self) -> npt.NDArray[np.int64]:
+        """The journal's entries in use, a view of the index: ``[k]`` -> (slot, epoch)."""
+        index = self._index
+        start = int(index[kernels.I_JOURNAL])
+        return index[start : start + kernels.JOURNAL_WORDS * int(index[kernels.I_JLEN])].reshape(
+            -1, kernels.JOURNAL_WORDS
+        )
+
+    def _journal_room(self) -> None:
+        """Make room in the journal for an entry per tile of the pool (what one kernel call
+        may add): drop superseded entries, and if that is not enough, a bigger journal."""
+        capacity = self._cells.shape[0]
+        if kernels.journal_has_room(self._index, capacity):
+            return
+        kernels.compact_journal(self._index)
+        if not kernels.journal_has_room(self._index, capacity):
+            self._rebuild_index(self._directory(), self._table())
 
     def _tile_for_cell(self, ix: int, iy: int) -> int:
         tx, ty = ix >> kernels.TILE_SHIFT, iy >> kernels.TILE_SHIFT
@@ -416,9 +490,20 @@ class HistogramGrid:
                 ]
         return out
 
+    def _rebuild_index(self, directory: npt.NDArray[np.int64], table: npt.NDArray[np.int64]) -> None:
+        """A new index with this directory and table, the origin kept unless the caller
+        moved it, and the journal's entries (with fresh room)."""
+        ox, oy = int(self._index[kernels.I_OX]), int(self._index[kernels.I_OY])
+        self._index = kernels.index_of(
+            self._epoch, self.tile_count, (ox, oy), directory, table, self._journal().copy()
+        )
+
     def _make_room(self, status: int) -> bool:
         """Grow the directory or the tile pool for the tiles in the index's box
-        (``I_BOX``); False if the map would grow too large."""
+        (``I_BOX``), or make room in the journal; False if the map would grow too large."""
+        if status == kernels.NEED_JOURNAL:
+            self._journal_room()
+            return True
         if status == kernels.NEED_TILES:
             self._grow_pool()
             return True
@@ -436,7 +521,9 @@ class HistogramGrid:
         lo_y, hi_y = _with_margin(lo_y, hi_y, oy, oy + h - 1, max(4, h // 2))
         grown = np.full((hi_y - lo_y + 1, hi_x - lo_x + 1), -1, dtype=np.int64)
         grown[oy - lo_y : oy - lo_y + h, ox - lo_x : ox - lo_x + w] = directory
-        self._index = kernels.index_of(self._epoch, self.tile_count, (lo_x, lo_y), grown, self._table())
+        self._index = kernels.index_of(
+            self._epoch, self.tile_count, (lo_x, lo_y), grown, self._table(), self._journal().copy()
+        )
         return True
 
     def _grow_pool(self) -> None:
@@ -450,8 +537,11 @@ class HistogramGrid:
 
         self._cells = grown(self._cells)
         self._stamps = grown(self._stamps)
-        ox, oy = int(self._index[kernels.I_OX]), int(self._index[kernels.I_OY])
-        self._index = kernels.index_of(self._epoch, n, (ox, oy), self._directory(), grown(self._table()))
+        self._rebuild_index(self._directory().copy(), grown(self._table()))
+
+
+def _union(a: CellBounds, b: CellBounds) -> CellBounds:
+    return CellBounds(min(a.ix0, b.ix0), min(a.iy0, b.iy0), max(a.ix1, b.ix1), max(a.iy1, b.iy1))
 
 
 def _with_margin(lo: int, hi: int, old_lo: int, old_hi: int, margin: int) -> tuple[int, int]:
