@@ -87,8 +87,8 @@ def _add_stack(benches: Subcommands) -> None:
     parser.add_argument(
         "--steps",
         type=_robot_steps,
-        default=[1, 10, 20, 30, 40],
-        help="fleet sizes to try, increasing (default 1,10,20,30,40)",
+        default=[1, 10, 20, 30, 40, 50],
+        help="fleet sizes to try, increasing (default 1,10,20,30,40,50)",
     )
     parser.add_argument(
         "--window", type=positive_float, default=15.0, help="measurement window per step [s] (default 15)"

@@ -2,7 +2,8 @@
 
 Subscribes to the sonar scans of the robots it serves and applies every reading as it
 arrives (in firing order, from the sensor pose the gateway measured at its firing
-instant). After each scan it publishes a :class:`GridDelta` numbered within this
+instant), on zenoh's network thread as the scan arrives (no hand-off to another
+thread on the reaction path). After each scan it publishes a :class:`GridDelta` numbered within this
 process's ``map_id`` (a restarted mapper starts a new map, so replicas resync); it
 answers snapshot queries on ``himm/{robot}/grid/snapshot`` and declares a liveliness
 token per robot.
@@ -10,6 +11,7 @@ token per robot.
 
 from __future__ import annotations
 
+import threading
 import uuid
 from dataclasses import dataclass, field
 
@@ -50,6 +52,8 @@ class Mapper:
         self.settings = settings
         self.bus = bus
         self.map_id = uuid.uuid4().hex[:16]
+        #: Held while a scan is applied or a snapshot taken (scans come on zenoh's thread).
+        self.lock = threading.Lock()
         params = HimmParams(cell_size=settings.cell_size_m, gro=settings.gro)
         self.maps: dict[str, RobotMap] = {}
         for robot in settings.robots:
@@ -78,7 +82,8 @@ class Mapper:
 
     def snapshot(self, robot: str) -> GridSnapshot:
         state = self.maps[robot]
-        return snapshot_of(state.grid, robot, self.map_id, state.seq, state.last_stamp_ns)
+        with self.lock:
+            return snapshot_of(state.grid, robot, self.map_id, state.seq, state.last_stamp_ns)
 
     def on_query(self, query: zenoh.Query) -> None:
         asked = zenoh.KeyExpr(str(query.key_expr))
@@ -94,22 +99,24 @@ class Mapper:
 def serve(settings: MapperSettings, runtime: Runtime) -> None:
     with Bus(settings, "mapper") as bus:
         mapper = Mapper(settings, bus)
-        scans: Inbox[Inbound] = Inbox(maxlen=4096)
         queries: Inbox[zenoh.Query] = Inbox(maxlen=256)
+        no_backlog: list[object] = []
+
+        def on_scan(inbound: Inbound) -> None:  # on zenoh's network thread
+            with mapper.lock:
+                runtime.timed(mapper.on_scan, inbound, "scan", bus.counters, no_backlog)
+
         for robot in settings.robots:
-            bus.subscribe(keys.sonar_scan_key(robot), "sonar_scan", scans)
+            bus.subscribe(keys.sonar_scan_key(robot), "sonar_scan", on_scan)
             bus.liveliness_token(robot)
         bus.queryable(keys.grid_snapshot_key("*"), queries)  # type: ignore[arg-type]
         status = {r: bus.status_publisher(r) for r in settings.robots}
         runtime.log.info("mapping as map %s", mapper.map_id)
         while not runtime.stopping.is_set():
-            inbound = scans.take(timeout=0.02)
-            if inbound is not None:
-                runtime.timed(mapper.on_scan, inbound, "scan", bus.counters, scans)
-            while (query := queries.take(timeout=0)) is not None:
+            query = queries.take(timeout=0.05)
+            if query is not None:
                 mapper.on_query(query)
             if runtime.status_due(settings.status_period_s):
-                bus.counters.set("inbox_dropped", scans.dropped)
                 for robot, publish in status.items():
                     publish("ok", f"map {mapper.map_id}, {mapper.maps[robot].seq} deltas")
 

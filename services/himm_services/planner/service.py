@@ -7,9 +7,11 @@ For every delta (one per scan) it runs the same :class:`himm.planning.navigator.
 the in-process harness uses, around the planner ``HIMM_PLANNER`` names (any planner of
 :mod:`himm.planning.registry`, plug-ins included), and publishes a :class:`DriveCommand`,
 stamped with the scan's stamp so the reaction latency can be measured, and, for planners
-that make one, the polar histogram for monitors. A planner that uses raw readings gets
-the robot's sonar scans too. When odometry or map updates are older than
-``stale_after_s`` (300 ms), it commands zero speed.
+that make one and while anyone subscribes to it, the polar histogram for monitors. Deltas,
+odometry and scans are handled on zenoh's network thread as they arrive (no hand-off to
+another thread on the reaction path); goals and snapshots on the service's own. A planner
+that uses raw readings gets the robot's sonar scans too. When odometry or map updates are
+older than ``stale_after_s`` (300 ms), it commands zero speed.
 """
 
 from __future__ import annotations
@@ -104,6 +106,10 @@ class Planner:
                 plan.goal_stamp_ns = time.time_ns()
             self.robots[robot] = plan
         self.started = time.monotonic()
+        #: Held while any input is handled: deltas, odometry and scans come on zenoh's
+        #: thread (no hand-off on the reaction path), goals and snapshots on the service's.
+        #: Reentrant: a put that zenoh delivers locally must not deadlock.
+        self.lock = threading.RLock()
 
     # -------------------------------------------------------------- inputs
     def handle(self, inbound: Inbound) -> None:
@@ -183,7 +189,7 @@ class Planner:
         else:
             plan.heading = command.steer
             self.publish(plan, stamp_ns, command.speed, command.steer, plan.navigator.planner.name)
-        if command.histogram is not None:
+        if command.histogram is not None and plan.hist_pub.matched:  # else it goes nowhere
             self.publish_histogram(plan, stamp_ns, command)
 
     def announce_goal(self, plan: RobotPlan) -> None:
@@ -264,31 +270,41 @@ class Planner:
 
 def serve(settings: PlannerSettings, runtime: Runtime) -> None:
     with Bus(settings, "planner") as bus:
-        inbox: Inbox[Inbound] = Inbox(maxlen=4096)
+        inbox: Inbox[Inbound] = Inbox(maxlen=4096)  # goals and snapshots: off the reaction path
         planner = Planner(settings, bus, inbox)
+        no_backlog: list[object] = []
+
+        def on_input(inbound: Inbound) -> None:  # deltas, odometry, scans: on zenoh's thread
+            with planner.lock:
+                runtime.timed(planner.handle, inbound, inbound.topic, bus.counters, no_backlog)
+
         for robot in settings.robots:
-            bus.subscribe(keys.grid_delta_key(robot), "grid_delta", inbox)
-            bus.subscribe(keys.odom_key(robot), "odometry", inbox)
+            bus.subscribe(keys.grid_delta_key(robot), "grid_delta", on_input)
+            bus.subscribe(keys.odom_key(robot), "odometry", on_input)
             bus.subscribe(keys.goal_key(robot), "goal", inbox)
             if planner.robots[robot].navigator.planner.uses_readings:
-                bus.subscribe(keys.sonar_scan_key(robot), "sonar_scan", inbox)
+                bus.subscribe(keys.sonar_scan_key(robot), "sonar_scan", on_input)
             bus.liveliness_token(robot)
         status = {r: bus.status_publisher(r) for r in settings.robots}
         next_watch = 0.0
         while not runtime.stopping.is_set():
             inbound = inbox.take(timeout=0.01)
             if inbound is not None:
-                runtime.timed(planner.handle, inbound, inbound.topic, bus.counters, inbox)
+                with planner.lock:
+                    runtime.timed(planner.handle, inbound, inbound.topic, bus.counters, inbox)
             if time.monotonic() >= next_watch:
                 next_watch = time.monotonic() + 0.05
-                planner.watch()
+                with planner.lock:
+                    planner.watch()
             if runtime.status_due(settings.status_period_s):
                 bus.counters.set("inbox_dropped", inbox.dropped)
                 for robot, publish in status.items():
                     plan = planner.robots[robot]
-                    planner.announce_goal(plan)  # again once a second, for those who join later
-                    state = "degraded" if plan.replica.needs_snapshot or plan.stale else "ok"
-                    publish(state, f"replica {plan.replica.state.value}, goal {plan.goal}")
+                    with planner.lock:
+                        planner.announce_goal(plan)  # again once a second, for those who join later
+                        state = "degraded" if plan.replica.needs_snapshot or plan.stale else "ok"
+                        detail = f"replica {plan.replica.state.value}, goal {plan.goal}"
+                    publish(state, detail)
 
 
 def main(argv: list[str] | None = None) -> int:

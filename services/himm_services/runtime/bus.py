@@ -1,10 +1,15 @@
 """The services' one way onto zenoh: a session from settings, typed publishers with
 per-flow QoS, and subscribers whose callbacks only hand samples to the service.
 
-Threading rule (zenoh-python: no zenoh calls and no blocking inside callbacks): every
-callback does one thing, ``Inbox.offer``, and returns. The service's own thread
-takes from its inbox, decodes, runs the core and publishes. Malformed payloads are
-dropped and counted per topic (``malformed_<topic>``), never raised.
+Threading rule: zenoh's callbacks run on zenoh's own network thread (``indirect=False``:
+zenoh-python's default would hand every sample to a Python thread of its own per
+subscriber first, one more thread wake-up per message and a hundred threads in a
+fleet's planner). So a callback must not block: it either hands the sample on with
+``Inbox.offer`` (the service's own thread takes from its inbox, decodes, runs the core
+and publishes) or, on the reaction path, runs a short non-blocking handler right there
+(see :meth:`Bus.subscribe`; the mapper's scans, the planner's inputs), which saves the
+hand-off to another thread. Malformed payloads are dropped and counted per topic
+(``malformed_<topic>``), never raised.
 """
 
 from __future__ import annotations
@@ -247,6 +252,15 @@ class TypedPublisher(Generic[M]):
         self._counters = counters
         self._topic = topic
 
+    @property
+    def matched(self) -> bool:
+        """Whether a subscriber matches this key now (zenoh's matching status): without
+        one a message is built, encoded and sent for no one."""
+        try:
+            return bool(self._publisher.matching_status)
+        except zenoh.ZError:  # the session is closing: say yes, the put decides
+            return True
+
     def put(self, message: M) -> None:
         if not isinstance(message, self._cls):
             raise TypeError(f"{self._topic} carries {self._cls.__name__}, not {type(message).__name__}")
@@ -340,9 +354,21 @@ class Bus:
         self._entities.append(pub)
         return pub
 
-    def subscribe(self, key: str, topic: str, inbox: Inbox[Inbound], min_interval_s: float = 0.0) -> None:
+    def subscribe(
+        self,
+        key: str,
+        topic: str,
+        inbox: Inbox[Inbound] | Callable[[Inbound], None],
+        min_interval_s: float = 0.0,
+    ) -> None:
         """Hand every sample on ``key`` to ``inbox`` tagged ``topic``; one over
         ``MAX_PAYLOAD_BYTES`` is dropped before it is copied (``oversized_<topic>``).
+
+        ``inbox`` may instead be a handler, called with each :class:`Inbound` on zenoh's
+        network thread: it must be short and must not block (no queries, no waiting; a
+        put on a dropping flow is fine) and must lock what it shares with other threads.
+        An exception it raises is counted (``handler_errors_<topic>``) and logged, at
+        most once a second.
 
         With ``min_interval_s`` > 0, at most one sample per concrete key is taken in that
         time [s]; the others are dropped before they are copied (``thinned_<topic>``):
@@ -365,13 +391,36 @@ class Bus:
                 if len(last) >= _MAX_THINNED_KEYS:  # forged keys cost a bounded table
                     last.clear()
                 last[sample_key] = now
-            inbox.offer(Inbound(topic, sample_key, sample.payload.to_bytes(), now))
+            deliver(Inbound(topic, sample_key, sample.payload.to_bytes(), now))
 
-        self._entities.append(self._session().declare_subscriber(key, on_sample))
+        deliver = inbox.offer if isinstance(inbox, Inbox) else self._guarded(inbox, topic)
+        self._entities.append(
+            self._session().declare_subscriber(key, zenoh.handlers.Callback(on_sample, indirect=False))
+        )
+
+    def _guarded(self, handler: Callable[[Inbound], None], topic: str) -> Callable[[Inbound], None]:
+        """``handler``, its exceptions counted and logged (at most once a second) instead
+        of escaping into zenoh's thread."""
+        counters = self.counters
+        last_log = [0.0]
+
+        def guarded(inbound: Inbound) -> None:
+            try:
+                handler(inbound)
+            except Exception:  # noqa: BLE001 - one bad message must not stop the subscriber
+                counters.add(f"handler_errors_{topic}")
+                now = time.monotonic()
+                if now - last_log[0] > 1.0:
+                    last_log[0] = now
+                    log.exception("handling a message on %s failed", inbound.key)
+
+        return guarded
 
     def queryable(self, key: str, inbox: Inbox[object]) -> None:
         """Hand every query on ``key`` to ``inbox``; the service replies with :func:`reply`."""
-        self._entities.append(self._session().declare_queryable(key, inbox.offer))
+        self._entities.append(
+            self._session().declare_queryable(key, zenoh.handlers.Callback(inbox.offer, indirect=False))
+        )
 
     def liveliness_token(self, robot: str) -> None:
         """Declare this service alive for ``robot`` (or "*" for all) until the bus closes."""

@@ -213,12 +213,17 @@ def carrot(path: FloatArray, position: tuple[float, float], lookahead: float) ->
     if len(path) == 1:
         return float(path[0, 0]), float(path[0, 1])
     nearest = int(np.argmin(np.hypot(path[:, 0] - position[0], path[:, 1] - position[1])))
+    # Segment lengths in one call (the same values segment by segment would give); the
+    # walk along them stays a plain loop, in the same order, so the carrot is the same.
+    ahead = path[nearest:]
+    step = np.diff(ahead, axis=0)
+    lengths = np.hypot(step[:, 0], step[:, 1]).tolist()
+    points = ahead.tolist()
     remaining = lookahead
-    for i in range(nearest, len(path) - 1):
-        a, b = path[i], path[i + 1]
-        seg = float(np.hypot(*(b - a)))
+    for i, seg in enumerate(lengths):
         if seg >= remaining:
+            (ax, ay), (bx, by) = points[i], points[i + 1]
             t = remaining / seg if seg > 0 else 0.0
-            return float(a[0] + t * (b[0] - a[0])), float(a[1] + t * (b[1] - a[1]))
+            return ax + t * (bx - ax), ay + t * (by - ay)
         remaining -= seg
     return float(path[-1, 0]), float(path[-1, 1])

@@ -114,15 +114,23 @@ class VfhPlusParams:
             raise ValueError(f"tau_low ({self.tau_low}) must not exceed tau_high ({self.tau_high})")
 
 
+Window = tuple[FloatArray, FloatArray, FloatArray]
+
+
 def enlarged_histogram(
-    grid: HistogramGrid, pose: Pose, params: VfhPlusParams, horizon: float = math.inf
+    grid: HistogramGrid,
+    pose: Pose,
+    params: VfhPlusParams,
+    horizon: float = math.inf,
+    window: Window | None = None,
 ) -> FloatArray:
     """Primary polar histogram H^p with cells enlarged by robot radius + safety distance.
 
-    Cells farther than ``horizon`` [m] are left out.
+    Cells farther than ``horizon`` [m] are left out. ``window``: the active window at
+    ``pose`` (:func:`~himm.planning.vfh.active_window`) if the caller has it already.
     """
     p = params.base
-    cv, dx, dy = active_window(grid, pose, p.window_cells)
+    cv, dx, dy = window if window is not None else active_window(grid, pose, p.window_cells)
     occupied = (cv > 0) & (np.hypot(dx, dy) <= horizon)
     if not occupied.any():
         return np.zeros(p.sectors)
@@ -141,16 +149,22 @@ def enlarged_histogram(
 
 
 def turning_mask(
-    grid: HistogramGrid, pose: Pose, heading: float, speed: float, params: VfhPlusParams
+    grid: HistogramGrid,
+    pose: Pose,
+    heading: float,
+    speed: float,
+    params: VfhPlusParams,
+    window: Window | None = None,
 ) -> npt.NDArray[np.bool_]:
-    """Sectors reachable given the turning limits (True = reachable)."""
+    """Sectors reachable given the turning limits (True = reachable); ``window`` as in
+    :func:`enlarged_histogram`."""
     p = params.base
     n = p.sectors
     radius = speed / p.omega_max
     reachable = np.ones(n, dtype=bool)
     if radius <= 1e-3:
         return reachable  # a synchro-drive at rest turns on the spot
-    cv, dx, dy = active_window(grid, pose, p.window_cells)
+    cv, dx, dy = window if window is not None else active_window(grid, pose, p.window_cells)
     occupied = cv > 0
     x, y = dx[occupied], dy[occupied]
     if x.size == 0:
@@ -196,11 +210,12 @@ class VfhPlusPlanner:
         pose, heading = request.pose, request.heading
         target = request.target_direction
         distance = math.hypot(request.target[0] - pose.x, request.target[1] - pose.y)
-        primary = enlarged_histogram(request.grid, pose, params, request.horizon)
+        window = active_window(request.grid, pose, p.window_cells)  # once for both
+        primary = enlarged_histogram(request.grid, pose, params, request.horizon, window)
         self._binary = np.where(
             primary > params.tau_high, True, np.where(primary < params.tau_low, False, self._binary)
         )
-        masked = self._binary | ~turning_mask(request.grid, pose, heading, request.speed, params)
+        masked = self._binary | ~turning_mask(request.grid, pose, heading, request.speed, params, window)
         shown = SectorHistogram(masked.astype(np.float64), 0.5)
         runs = valleys(~masked)
         if not runs:

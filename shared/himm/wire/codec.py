@@ -58,8 +58,14 @@ SCALAR_ALLOWANCE = 64 * 1024
 
 def max_message_bytes(cls: type[Message]) -> int:
     """Largest legal encoded size of a message of class ``cls`` [bytes]."""
-    per_item = sum(_item_bytes(wf) for wf in wire_fields(cls) if wf.rule.kind == "array")
-    return SCALAR_ALLOWANCE + cls.MAX_ITEMS * per_item
+    found = _MAX_BYTES.get(cls)
+    if found is None:  # computed once per class: every decode asks
+        per_item = sum(_item_bytes(wf) for wf in wire_fields(cls) if wf.rule.kind == "array")
+        found = _MAX_BYTES[cls] = SCALAR_ALLOWANCE + cls.MAX_ITEMS * per_item
+    return found
+
+
+_MAX_BYTES: dict[type[Message], int] = {}
 
 
 def _item_bytes(wf: WireField) -> int:
@@ -248,7 +254,7 @@ def _unpack_array(cls: type[Message], wf: WireField, raw: Any) -> np.ndarray:
     assert dtype is not None
     if not isinstance(raw, bytes):
         raise DecodeError(f"{wf.name}: must be bin (packed {dtype} array), got {_wire_type(raw)}", cls.SCHEMA)
-    item = _item_bytes(wf)
+    item = _ITEM_BYTES.get(dtype, 0) * wf.rule.columns or _item_bytes(wf)
     if len(raw) % item:
         raise DecodeError(
             f"{wf.name}: bin of {len(raw)} bytes is not a whole number of {item}-byte elements",
@@ -260,6 +266,14 @@ def _unpack_array(cls: type[Message], wf: WireField, raw: Any) -> np.ndarray:
     array = np.frombuffer(raw, dtype=dtype)
     return array.reshape(n, wf.rule.columns) if wf.rule.columns > 1 else array
 
+
+#: Bytes per element of each array dtype of the contract (looked up per array decoded).
+_ITEM_BYTES = {
+    wf.rule.dtype: np.dtype(wf.rule.dtype).itemsize
+    for cls in MESSAGE_TYPES
+    for wf in wire_fields(cls)
+    if wf.rule.dtype is not None
+}
 
 _WIRE_TYPE_NAMES = {
     type(None): "nil",

@@ -133,6 +133,11 @@ def _wire(rule: Rule) -> Any:
     return field(metadata={"rule": rule})
 
 
+#: Texts a rule remembers as valid (each at most this long): bounded whatever arrives.
+_MAX_REMEMBERED_TEXTS = 1024
+_MAX_REMEMBERED_CHARS = 64
+
+
 def _text_rule(
     *,
     max_chars: int = MAX_TEXT_CHARS,
@@ -141,10 +146,22 @@ def _text_rule(
     also: tuple[str, ...] = (),
     choices: tuple[str, ...] | None = None,
 ) -> Rule:
+    passed: set[str] = set()  # texts that passed, for the ids and frames every message repeats
+
     def check(name: str, value: Any) -> str:
+        if type(value) is str and value in passed:
+            return value
         if not isinstance(value, str):
             raise MessageError(f"{name}: must be a string, got {_type_name(value)}")
         text = str(value)  # np.str_ -> str
+        text = _checked_text(name, text)
+        if len(text) <= _MAX_REMEMBERED_CHARS:
+            if len(passed) >= _MAX_REMEMBERED_TEXTS:  # hostile input costs a bounded set
+                passed.clear()
+            passed.add(text)
+        return text
+
+    def _checked_text(name: str, text: str) -> str:
         if text in also:
             return text
         if choices is not None:
@@ -179,6 +196,8 @@ def _text_rule(
 
 def _int_rule(lo: int, hi: int) -> Rule:
     def check(name: str, value: Any) -> int:
+        if type(value) is int and lo <= value <= hi:  # the common case, before the general one
+            return value
         # bool is an int subclass in Python, but true/false is not a number on the wire.
         if isinstance(value, bool | np.bool_) or not isinstance(value, int | np.integer):
             raise MessageError(f"{name}: must be an integer, got {_type_name(value)}")
@@ -194,6 +213,9 @@ def _float_rule(*, lo: float | None = None, lo_open: bool = False) -> Rule:
     """A finite float; optionally ``> lo`` (lo_open) or ``>= lo``."""
 
     def check(name: str, value: Any) -> float:
+        if type(value) is float and value - value == 0.0:  # finite (inf - inf and NaN are NaN)
+            if lo is None or (value > lo if lo_open else value >= lo):
+                return value
         if isinstance(value, bool | np.bool_) or not isinstance(
             value, int | float | np.integer | np.floating
         ):
@@ -214,6 +236,8 @@ def _float_rule(*, lo: float | None = None, lo_open: bool = False) -> Rule:
 
 def _bool_rule() -> Rule:
     def check(name: str, value: Any) -> bool:
+        if type(value) is bool:
+            return value
         if not isinstance(value, bool | np.bool_):
             raise MessageError(f"{name}: must be true or false, got {_type_name(value)}")
         return bool(value)
