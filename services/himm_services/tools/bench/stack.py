@@ -316,7 +316,9 @@ def measure_bus(
                 )
             )
         probe.collect(warmup)
+        cpu0, t0 = _relay_cpu(relays), time.monotonic()
         latencies, commands, _, _ = probe.collect(window)
+        cpu1, elapsed = _relay_cpu(relays), time.monotonic() - t0
     finally:
         if probe is not None:
             probe.close()
@@ -338,7 +340,21 @@ def measure_bus(
         },
         "commands_share": round(sum(commands.values()) * SCAN_PERIOD / window, 3),
         "payload_bytes": dict(sizes),
+        # what moving the bytes costs a Python process on this bus (1.0 = one core)
+        "relay_cpu_share": {
+            role: round((cpu1[i] - cpu0[i]) / elapsed, 4)
+            for i, role in enumerate(("planner", "mapper", "gateway"))
+        },
     }
+
+
+def _relay_cpu(relays: list[subprocess.Popen[bytes]]) -> list[float]:
+    """CPU seconds of each relay process so far."""
+    out = []
+    for process in relays:
+        times = psutil.Process(process.pid).cpu_times()
+        out.append(times.user + times.system)
+    return out
 
 
 def _has_archive() -> bool:
