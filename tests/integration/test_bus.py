@@ -155,3 +155,25 @@ def inbox_items(inbox: Inbox[Inbound]) -> list[Inbound]:
     while (item := inbox.take(0)) is not None:
         items.append(item)
     return items
+
+
+def test_a_handler_runs_on_zenohs_thread_and_its_errors_are_counted(zenoh_port: int) -> None:
+    a_settings, b_settings = settings_pair(zenoh_port)
+    seen: list[tuple[str, int | None]] = []
+
+    def handle(inbound: Inbound) -> None:
+        seen.append((threading.current_thread().name, len(inbound.payload)))
+        if inbound.payload == b"boom":
+            raise RuntimeError("a bad message")
+
+    with Bus(a_settings, "planner") as a, Bus(b_settings, "drive-gateway") as b:
+        a.subscribe(keys.drive_cmd_key("*"), "drive_cmd", handle)
+        raw = b.session.declare_publisher(keys.drive_cmd_key("r1"))
+        time.sleep(0.3)  # let the subscription propagate (zenoh#495)
+        raw.put(b"boom")
+        raw.put(b"fine")
+        assert wait_for(lambda: len(seen) == 2)
+        assert [size for _, size in seen] == [4, 4]
+        # not this thread, and not a Python thread of zenoh-python's own (``pyo3-closure``)
+        assert all(name != threading.main_thread().name and "pyo3" not in name for name, _ in seen)
+        assert a.counters.get("handler_errors_drive_cmd") == 1

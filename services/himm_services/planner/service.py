@@ -7,7 +7,7 @@ For every delta (one per scan) it runs the same :class:`himm.planning.navigator.
 the in-process harness uses, around the planner ``HIMM_PLANNER`` names (any planner of
 :mod:`himm.planning.registry`, plug-ins included), and publishes a :class:`DriveCommand`,
 stamped with the scan's stamp so the reaction latency can be measured, and, for planners
-that make one and while anyone subscribes to it, the polar histogram for monitors. Deltas,
+that make one, the polar histogram for monitors. Deltas,
 odometry and scans are handled on zenoh's network thread as they arrive (no hand-off to
 another thread on the reaction path); goals and snapshots on the service's own. A planner
 that uses raw readings gets the robot's sonar scans too. When odometry or map updates are
@@ -189,7 +189,7 @@ class Planner:
         else:
             plan.heading = command.steer
             self.publish(plan, stamp_ns, command.speed, command.steer, plan.navigator.planner.name)
-        if command.histogram is not None and plan.hist_pub.matched:  # else it goes nowhere
+        if command.histogram is not None:
             self.publish_histogram(plan, stamp_ns, command)
 
     def announce_goal(self, plan: RobotPlan) -> None:

@@ -252,15 +252,6 @@ class TypedPublisher(Generic[M]):
         self._counters = counters
         self._topic = topic
 
-    @property
-    def matched(self) -> bool:
-        """Whether a subscriber matches this key now (zenoh's matching status): without
-        one a message is built, encoded and sent for no one."""
-        try:
-            return bool(self._publisher.matching_status)
-        except zenoh.ZError:  # the session is closing: say yes, the put decides
-            return True
-
     def put(self, message: M) -> None:
         if not isinstance(message, self._cls):
             raise TypeError(f"{self._topic} carries {self._cls.__name__}, not {type(message).__name__}")
