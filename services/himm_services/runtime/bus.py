@@ -21,9 +21,8 @@ import time
 from collections import deque
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
-from dataclasses import dataclass
 from enum import Enum
-from typing import Generic, TypeVar
+from typing import Generic, NamedTuple, TypeVar
 
 import zenoh
 
@@ -121,9 +120,11 @@ class Inbox(Generic[T]):
         return len(self._items)
 
 
-@dataclass(frozen=True)
-class Inbound:
-    """A sample as it arrived: the topic tag it was subscribed under, its key and bytes."""
+class Inbound(NamedTuple):
+    """A sample as it arrived: the topic tag it was subscribed under, its key and bytes.
+
+    A named tuple: one is made per message received, and a tuple is quicker to make than
+    a frozen dataclass."""
 
     topic: str
     key: str

@@ -29,6 +29,7 @@ from himm.wire.messages import (
     Message,
     MessageError,
     WireField,
+    checked_values,
     wire_fields,
 )
 
@@ -125,14 +126,14 @@ def encode(msg: Message) -> bytes:
     if SCHEMAS.get(getattr(cls, "SCHEMA", "")) is not cls:
         raise EncodeError(f"not a himm message: {cls.__name__}")
     try:
-        # Messages validate on construction; rebuilding re-runs that, catching fields
-        # swapped with object.__setattr__ or arrays made writable and changed since.
-        checked = cls(**{wf.name: getattr(msg, wf.name) for wf in wire_fields(cls)})
+        # Messages validate on construction; checking again (what construction does,
+        # without building a second message) catches fields swapped with
+        # object.__setattr__ or arrays made writable and changed since.
+        values = checked_values(msg)
     except MessageError as exc:
         raise EncodeError(f"{cls.SCHEMA}: {exc}") from None
     obj: dict[str, Any] = {"schema": cls.SCHEMA, "v": cls.VERSION}
-    for wf in wire_fields(cls):
-        value = getattr(checked, wf.name)
+    for wf, value in zip(wire_fields(cls), values, strict=True):
         if wf.rule.kind == "array":
             # A byte view, not .tobytes(): msgpack packs any buffer as bin, and a
             # snapshot's cells are 128 MiB we need not copy twice.

@@ -369,19 +369,8 @@ class Message:
     MAX_ITEMS: ClassVar[int] = 0
 
     def __post_init__(self) -> None:
-        length_of: dict[str, int] = {}
-        for wf in wire_fields(type(self)):
-            value = wf.rule.check(wf.name, getattr(self, wf.name))
-            object.__setattr__(self, wf.name, value)  # frozen: normalise in place once
-            if wf.rule.kind == "array":
-                length_of[wf.name] = len(value)
-        if length_of:
-            (first, n), *rest = length_of.items()
-            for other, m in rest:
-                if m != n:
-                    raise MessageError(f"{other}: has {m} elements but {first} has {n}")
-            if not self.MIN_ITEMS <= n <= self.MAX_ITEMS:
-                raise MessageError(f"{first}: must have {self.MIN_ITEMS}..{self.MAX_ITEMS} elements, got {n}")
+        for name, value in zip(_names(type(self)), checked_values(self), strict=True):
+            object.__setattr__(self, name, value)  # frozen: normalise in place once
 
     def __eq__(self, other: object) -> bool:
         if type(other) is not type(self):
@@ -405,7 +394,37 @@ class Message:
         return (type(self), tuple(args))
 
 
+def checked_values(message: Message) -> list[Any]:
+    """The message's field values in wire order, each checked (and normalised) by its
+    rule, the arrays' lengths against each other and the class's limits: what
+    construction does, without making a message (the codec re-checks one before it
+    encodes it). Raises :class:`MessageError`."""
+    cls = type(message)
+    values = []
+    n: int | None = None
+    first = ""
+    for wf in wire_fields(cls):
+        value = wf.rule.check(wf.name, getattr(message, wf.name))
+        values.append(value)
+        if wf.rule.kind == "array":
+            if n is None:
+                n, first = len(value), wf.name
+            elif len(value) != n:
+                raise MessageError(f"{wf.name}: has {len(value)} elements but {first} has {n}")
+    if n is not None and not cls.MIN_ITEMS <= n <= cls.MAX_ITEMS:
+        raise MessageError(f"{first}: must have {cls.MIN_ITEMS}..{cls.MAX_ITEMS} elements, got {n}")
+    return values
+
+
+def _names(cls: type[Message]) -> tuple[str, ...]:
+    found = _NAMES.get(cls)
+    if found is None:
+        found = _NAMES[cls] = tuple(wf.name for wf in wire_fields(cls))
+    return found
+
+
 _WIRE_FIELDS: dict[type[Message], tuple[WireField, ...]] = {}
+_NAMES: dict[type[Message], tuple[str, ...]] = {}
 
 
 def wire_fields(cls: type[Message]) -> tuple[WireField, ...]:
