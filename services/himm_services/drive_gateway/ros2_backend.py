@@ -68,7 +68,7 @@ def serve_ros2(settings: DriveSettings, runtime: Runtime) -> None:
         commands: Inbox[Inbound] = Inbox(maxlen=1024)
         bus.subscribe(keys.drive_cmd_key(robot), "drive_cmd", commands)
         bus.liveliness_token(robot)
-        odom_pub = bus.publisher(keys.odom_key(robot), Odometry, Flow.SENSOR)
+        odom_pub = bus.publisher(keys.odom_key(robot), Odometry, Flow.POSE)
         publish_status = bus.status_publisher(robot)
         period = 1.0 / settings.rate_hz
         next_tick = time.monotonic()

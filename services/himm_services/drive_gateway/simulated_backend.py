@@ -31,8 +31,8 @@ class SimDrive:
             ),
             heading=course.start.yaw,
         )
-        self.odom_pub = bus.publisher(keys.odom_key(robot), Odometry, Flow.SENSOR)
-        self.truth_pub = bus.publisher(keys.sim_truth_key(robot), SimTruth, Flow.SENSOR)
+        self.odom_pub = bus.publisher(keys.odom_key(robot), Odometry, Flow.POSE)
+        self.truth_pub = bus.publisher(keys.sim_truth_key(robot), SimTruth, Flow.POSE)
         self.started_ns = started_ns
         self.seq = 0
         self.last_yaw = course.start.yaw

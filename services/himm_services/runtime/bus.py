@@ -40,7 +40,8 @@ class Flow(Enum):
     """Quality of service per kind of flow."""
 
     COMMAND = "command"  # drive commands: real-time priority, express, drop stale ones
-    SENSOR = "sensor"  # sonar scans, odometry: high priority, express, drop rather than block
+    SENSOR = "sensor"  # sonar scans: high priority, express, drop rather than block
+    POSE = "pose"  # odometry, simulator truth: high priority, batched (not express), drop
     MAP = "map"  # grid deltas, histograms: data priority, express (on the reaction path), drop
     CONTROL = "control"  # goals: must not be lost, block briefly rather than drop
     STATUS = "status"  # status: background
@@ -49,6 +50,9 @@ class Flow(Enum):
 _QOS = {
     Flow.COMMAND: (zenoh.Priority.REAL_TIME, True, zenoh.CongestionControl.DROP),
     Flow.SENSOR: (zenoh.Priority.DATA_HIGH, True, zenoh.CongestionControl.DROP),
+    # 25 Hz per robot, all robots at once from a fleet's drive gateway: batched, they
+    # cross each link (and the router) in a few frames instead of one frame each.
+    Flow.POSE: (zenoh.Priority.DATA_HIGH, False, zenoh.CongestionControl.DROP),
     Flow.MAP: (zenoh.Priority.DATA, True, zenoh.CongestionControl.DROP),
     Flow.CONTROL: (zenoh.Priority.INTERACTIVE_HIGH, True, zenoh.CongestionControl.BLOCK),
     Flow.STATUS: (zenoh.Priority.BACKGROUND, False, zenoh.CongestionControl.DROP),

@@ -31,6 +31,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 import numpy.typing as npt
+from numba import njit
 
 from himm.mapping.certainty import CELL_SIZE, I_PLUS
 from himm.mapping.grid import HistogramGrid
@@ -143,9 +144,34 @@ def enlarged_histogram(
     gamma = np.arcsin(np.minimum(1.0, r_rs / np.maximum(d, 1e-9)))
     # Sector k (centre (k + 0.5) alpha) is hit when it lies within gamma of beta.
     centers = (np.arange(p.sectors) + 0.5) * p.sector_width
-    diff = np.abs(wrap_angle(centers[None, :] - beta[:, None]))
-    hit = diff <= gamma[:, None]
-    return (hit * magnitude[:, None]).sum(axis=0)
+    return _enlarged_sum(centers, beta, gamma, magnitude)
+
+
+@njit(cache=True)
+def _enlarged_sum(centers, beta, gamma, magnitude):  # pragma: no cover - compiled
+    """``h[k] = sum of magnitude[i] over the cells i with |wrap(centers[k] - beta[i])| <= gamma[i]``.
+
+    The same arithmetic as the array form ``(hit * magnitude[:, None]).sum(axis=0)`` with
+    ``wrap(a) = (a + pi) % 2 pi - pi`` (for beta in [0, 2 pi], as ``np.mod`` gives it): cells added in order, so the sums are the same
+    to the last bit (a cell that misses adds 0.0, which changes nothing), without the
+    cells x sectors arrays in between.
+    """
+    out = np.zeros(centers.size)
+    two_pi = 2.0 * math.pi
+    for i in range(beta.size):
+        b, g, m = beta[i], gamma[i], magnitude[i]
+        for k in range(centers.size):
+            # x % 2 pi for x in (-pi, 3 pi) (centres and beta lie in [0, 2 pi]) without
+            # fmod: below 0 the remainder is x + 2 pi (the same addition % does), from
+            # 2 pi on x - 2 pi, exact (Sterbenz), as fmod is; else x itself.
+            x = centers[k] - b + math.pi
+            if x >= two_pi:
+                x -= two_pi
+            elif x < 0.0:
+                x += two_pi
+            if abs(x - math.pi) <= g:
+                out[k] += m
+    return out
 
 
 def turning_mask(
