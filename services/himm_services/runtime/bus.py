@@ -375,7 +375,8 @@ class Bus:
         interval_ns = round(min_interval_s * 1e9)
 
         def on_sample(sample: zenoh.Sample) -> None:
-            if len(sample.payload) > MAX_PAYLOAD_BYTES:
+            payload = sample.payload  # each attribute read makes a new Python object
+            if len(payload) > MAX_PAYLOAD_BYTES:
                 counters.add(f"oversized_{topic}")
                 return
             now = time.monotonic_ns()
@@ -387,7 +388,7 @@ class Bus:
                 if len(last) >= _MAX_THINNED_KEYS:  # forged keys cost a bounded table
                     last.clear()
                 last[sample_key] = now
-            deliver(Inbound(topic, sample_key, sample.payload.to_bytes(), now))
+            deliver(Inbound(topic, sample_key, payload.to_bytes(), now))
 
         deliver = inbox.offer if isinstance(inbox, Inbox) else self._guarded(inbox, topic)
         self._entities.append(

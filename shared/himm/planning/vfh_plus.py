@@ -152,9 +152,9 @@ def _enlarged_sum(centers, beta, gamma, magnitude):  # pragma: no cover - compil
     """``h[k] = sum of magnitude[i] over the cells i with |wrap(centers[k] - beta[i])| <= gamma[i]``.
 
     The same arithmetic as the array form ``(hit * magnitude[:, None]).sum(axis=0)`` with
-    ``wrap(a) = (a + pi) % 2 pi - pi`` (for beta in [0, 2 pi], as ``np.mod`` gives it): cells added in order, so the sums are the same
-    to the last bit (a cell that misses adds 0.0, which changes nothing), without the
-    cells x sectors arrays in between.
+    ``wrap(a) = (a + pi) % 2 pi - pi`` (for beta in [0, 2 pi], as ``np.mod`` gives it):
+    cells added in order, so the sums are the same to the last bit (a cell that misses
+    adds 0.0, which changes nothing), without the cells x sectors arrays in between.
     """
     out = np.zeros(centers.size)
     two_pi = 2.0 * math.pi
