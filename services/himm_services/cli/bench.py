@@ -81,7 +81,8 @@ def _add_archive(benches: Subcommands) -> None:
 
 def _add_stack(benches: Subcommands) -> None:
     parser = benches.add_parser(
-        "stack", help="reaction latency, CPU per service and real-time fleet size of the running stack"
+        "stack",
+        help="reaction latency (and the bus alone), CPU per service and real-time fleet size of the stack",
     )
     add_json(parser)
     parser.add_argument(
