@@ -88,17 +88,29 @@ def occupancy(
     cv = grid.region(cx0, cy0, cx1, cy1)
     h, w = cv.shape[0] // k, cv.shape[1] // k
     coarse = cv[: h * k, : w * k].reshape(h, k, w, k).max(axis=(1, 3)) >= params.occupied_cv
-    radius = params.inflation / step
+    return _dilate(coarse, params.inflation / step), cx0 * s, cy0 * s
+
+
+@njit(cache=True)
+def _dilate(coarse, radius):  # pragma: no cover - compiled
+    """``coarse`` grown by a disc: every cell within ``radius`` [cells] (dx^2 + dy^2 <=
+    radius^2, offsets in whole cells) of a True cell, clipped to the box."""
+    h, w = coarse.shape
     r = math.ceil(radius)
     blocked = np.zeros_like(coarse)
-    ys, xs = np.nonzero(coarse)
-    for dy in range(-r, r + 1):
-        for dx in range(-r, r + 1):
-            if dx * dx + dy * dy <= radius * radius:
-                yy, xx = ys + dy, xs + dx
-                keep = (yy >= 0) & (yy < h) & (xx >= 0) & (xx < w)
-                blocked[yy[keep], xx[keep]] = True
-    return blocked, cx0 * s, cy0 * s
+    for y in range(h):
+        for x in range(w):
+            if not coarse[y, x]:
+                continue
+            for dy in range(-r, r + 1):
+                yy = y + dy
+                if yy < 0 or yy >= h:
+                    continue
+                for dx in range(-r, r + 1):
+                    xx = x + dx
+                    if 0 <= xx < w and dx * dx + dy * dy <= radius * radius:
+                        blocked[yy, xx] = True
+    return blocked
 
 
 def plan_path(
