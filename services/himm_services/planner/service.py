@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydantic import Field, field_validator
 
+from himm.mapping.grid import HistogramGrid
 from himm.mapping.replica import DeltaOutcome, GridReplica
 from himm.planning.navigator import Navigator, NavigatorParams
 from himm.planning.protocol import Command, Readings, RobotLimits
@@ -268,7 +269,21 @@ class Planner:
             self.bus.counters.add("snapshot_query_errors")
 
 
+def warm_up(settings: PlannerSettings) -> None:
+    """One throwaway cycle (local planner and A* path) on a tiny grid, so that the compiled
+    kernels are compiled or loaded from numba's cache now, not in the first real cycle."""
+    limits = RobotLimits(v_max=settings.v_max_mps)
+    navigator = Navigator(
+        create_planner(settings.planner, limits),
+        NavigatorParams(robot_radius=limits.radius, global_path=settings.global_path),
+    )
+    grid = HistogramGrid()
+    grid.apply_delta([(20, 0)], [15])
+    navigator.step(grid, Pose(0.05, 0.05, 0.0), (6.0, 0.05), 0.0, 0.5, 0.0, 0.16)
+
+
 def serve(settings: PlannerSettings, runtime: Runtime) -> None:
+    warm_up(settings)
     with Bus(settings, "planner") as bus:
         inbox: Inbox[Inbound] = Inbox(maxlen=4096)  # goals and snapshots: off the reaction path
         planner = Planner(settings, bus, inbox)
