@@ -95,14 +95,15 @@ def _add_archive(benches: Subcommands) -> None:
 
 def _add_stack(benches: Subcommands) -> None:
     parser = benches.add_parser(
-        "stack", help="reaction latency, CPU per service and real-time fleet size of the running stack"
+        "stack",
+        help="reaction latency (and the bus alone), CPU per service and real-time fleet size of the stack",
     )
     add_json(parser)
     parser.add_argument(
         "--steps",
         type=_robot_steps,
-        default=[1, 10, 20, 30, 40],
-        help="fleet sizes to try, increasing (default 1,10,20,30,40)",
+        default=[1, 10, 20, 30, 40, 50],
+        help="fleet sizes to try, increasing (default 1,10,20,30,40,50)",
     )
     parser.add_argument(
         "--window", type=positive_float, default=15.0, help="measurement window per step [s] (default 15)"

@@ -88,17 +88,29 @@ def occupancy(
     cv = grid.region(cx0, cy0, cx1, cy1)
     h, w = cv.shape[0] // k, cv.shape[1] // k
     coarse = cv[: h * k, : w * k].reshape(h, k, w, k).max(axis=(1, 3)) >= params.occupied_cv
-    radius = params.inflation / step
+    return _dilate(coarse, params.inflation / step), cx0 * s, cy0 * s
+
+
+@njit(cache=True)
+def _dilate(coarse, radius):  # pragma: no cover - compiled
+    """``coarse`` grown by a disc: every cell within ``radius`` [cells] (dx^2 + dy^2 <=
+    radius^2, offsets in whole cells) of a True cell, clipped to the box."""
+    h, w = coarse.shape
     r = math.ceil(radius)
     blocked = np.zeros_like(coarse)
-    ys, xs = np.nonzero(coarse)
-    for dy in range(-r, r + 1):
-        for dx in range(-r, r + 1):
-            if dx * dx + dy * dy <= radius * radius:
-                yy, xx = ys + dy, xs + dx
-                keep = (yy >= 0) & (yy < h) & (xx >= 0) & (xx < w)
-                blocked[yy[keep], xx[keep]] = True
-    return blocked, cx0 * s, cy0 * s
+    for y in range(h):
+        for x in range(w):
+            if not coarse[y, x]:
+                continue
+            for dy in range(-r, r + 1):
+                yy = y + dy
+                if yy < 0 or yy >= h:
+                    continue
+                for dx in range(-r, r + 1):
+                    xx = x + dx
+                    if 0 <= xx < w and dx * dx + dy * dy <= radius * radius:
+                        blocked[yy, xx] = True
+    return blocked
 
 
 def plan_path(
@@ -213,12 +225,17 @@ def carrot(path: FloatArray, position: tuple[float, float], lookahead: float) ->
     if len(path) == 1:
         return float(path[0, 0]), float(path[0, 1])
     nearest = int(np.argmin(np.hypot(path[:, 0] - position[0], path[:, 1] - position[1])))
+    # Segment lengths in one call (the same values segment by segment would give); the
+    # walk along them stays a plain loop, in the same order, so the carrot is the same.
+    ahead = path[nearest:]
+    step = np.diff(ahead, axis=0)
+    lengths = np.hypot(step[:, 0], step[:, 1]).tolist()
+    points = ahead.tolist()
     remaining = lookahead
-    for i in range(nearest, len(path) - 1):
-        a, b = path[i], path[i + 1]
-        seg = float(np.hypot(*(b - a)))
+    for i, seg in enumerate(lengths):
         if seg >= remaining:
+            (ax, ay), (bx, by) = points[i], points[i + 1]
             t = remaining / seg if seg > 0 else 0.0
-            return float(a[0] + t * (b[0] - a[0])), float(a[1] + t * (b[1] - a[1]))
+            return ax + t * (bx - ax), ay + t * (by - ay)
         remaining -= seg
     return float(path[-1, 0]), float(path[-1, 1])

@@ -31,6 +31,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 import numpy.typing as npt
+from numba import njit
 
 from himm.mapping.certainty import CELL_SIZE, I_PLUS
 from himm.mapping.grid import HistogramGrid
@@ -114,15 +115,23 @@ class VfhPlusParams:
             raise ValueError(f"tau_low ({self.tau_low}) must not exceed tau_high ({self.tau_high})")
 
 
+Window = tuple[FloatArray, FloatArray, FloatArray]
+
+
 def enlarged_histogram(
-    grid: HistogramGrid, pose: Pose, params: VfhPlusParams, horizon: float = math.inf
+    grid: HistogramGrid,
+    pose: Pose,
+    params: VfhPlusParams,
+    horizon: float = math.inf,
+    window: Window | None = None,
 ) -> FloatArray:
     """Primary polar histogram H^p with cells enlarged by robot radius + safety distance.
 
-    Cells farther than ``horizon`` [m] are left out.
+    Cells farther than ``horizon`` [m] are left out. ``window``: the active window at
+    ``pose`` (:func:`~himm.planning.vfh.active_window`) if the caller has it already.
     """
     p = params.base
-    cv, dx, dy = active_window(grid, pose, p.window_cells)
+    cv, dx, dy = window if window is not None else active_window(grid, pose, p.window_cells)
     occupied = (cv > 0) & (np.hypot(dx, dy) <= horizon)
     if not occupied.any():
         return np.zeros(p.sectors)
@@ -135,22 +144,53 @@ def enlarged_histogram(
     gamma = np.arcsin(np.minimum(1.0, r_rs / np.maximum(d, 1e-9)))
     # Sector k (centre (k + 0.5) alpha) is hit when it lies within gamma of beta.
     centers = (np.arange(p.sectors) + 0.5) * p.sector_width
-    diff = np.abs(wrap_angle(centers[None, :] - beta[:, None]))
-    hit = diff <= gamma[:, None]
-    return (hit * magnitude[:, None]).sum(axis=0)
+    return _enlarged_sum(centers, beta, gamma, magnitude)
+
+
+@njit(cache=True)
+def _enlarged_sum(centers, beta, gamma, magnitude):  # pragma: no cover - compiled
+    """``h[k] = sum of magnitude[i] over the cells i with |wrap(centers[k] - beta[i])| <= gamma[i]``.
+
+    The same arithmetic as the array form ``(hit * magnitude[:, None]).sum(axis=0)`` with
+    ``wrap(a) = (a + pi) % 2 pi - pi`` (for beta in [0, 2 pi], as ``np.mod`` gives it):
+    cells added in order, so the sums are the same to the last bit (a cell that misses
+    adds 0.0, which changes nothing), without the cells x sectors arrays in between.
+    """
+    out = np.zeros(centers.size)
+    two_pi = 2.0 * math.pi
+    for i in range(beta.size):
+        b, g, m = beta[i], gamma[i], magnitude[i]
+        for k in range(centers.size):
+            # x % 2 pi for x in (-pi, 3 pi) (centres and beta lie in [0, 2 pi]) without
+            # fmod: below 0 the remainder is x + 2 pi (the same addition % does), from
+            # 2 pi on x - 2 pi, exact (Sterbenz), as fmod is; else x itself.
+            x = centers[k] - b + math.pi
+            if x >= two_pi:
+                x -= two_pi
+            elif x < 0.0:
+                x += two_pi
+            if abs(x - math.pi) <= g:
+                out[k] += m
+    return out
 
 
 def turning_mask(
-    grid: HistogramGrid, pose: Pose, heading: float, speed: float, params: VfhPlusParams
+    grid: HistogramGrid,
+    pose: Pose,
+    heading: float,
+    speed: float,
+    params: VfhPlusParams,
+    window: Window | None = None,
 ) -> npt.NDArray[np.bool_]:
-    """Sectors reachable given the turning limits (True = reachable)."""
+    """Sectors reachable given the turning limits (True = reachable); ``window`` as in
+    :func:`enlarged_histogram`."""
     p = params.base
     n = p.sectors
     radius = speed / p.omega_max
     reachable = np.ones(n, dtype=bool)
     if radius <= 1e-3:
         return reachable  # a synchro-drive at rest turns on the spot
-    cv, dx, dy = active_window(grid, pose, p.window_cells)
+    cv, dx, dy = window if window is not None else active_window(grid, pose, p.window_cells)
     occupied = cv > 0
     x, y = dx[occupied], dy[occupied]
     if x.size == 0:
@@ -196,11 +236,12 @@ class VfhPlusPlanner:
         pose, heading = request.pose, request.heading
         target = request.target_direction
         distance = math.hypot(request.target[0] - pose.x, request.target[1] - pose.y)
-        primary = enlarged_histogram(request.grid, pose, params, request.horizon)
+        window = active_window(request.grid, pose, p.window_cells)  # once for both
+        primary = enlarged_histogram(request.grid, pose, params, request.horizon, window)
         self._binary = np.where(
             primary > params.tau_high, True, np.where(primary < params.tau_low, False, self._binary)
         )
-        masked = self._binary | ~turning_mask(request.grid, pose, heading, request.speed, params)
+        masked = self._binary | ~turning_mask(request.grid, pose, heading, request.speed, params, window)
         shown = SectorHistogram(masked.astype(np.float64), 0.5)
         runs = valleys(~masked)
         if not runs:

@@ -29,6 +29,7 @@ from himm.wire.messages import (
     Message,
     MessageError,
     WireField,
+    checked_values,
     wire_fields,
 )
 
@@ -58,8 +59,14 @@ SCALAR_ALLOWANCE = 64 * 1024
 
 def max_message_bytes(cls: type[Message]) -> int:
     """Largest legal encoded size of a message of class ``cls`` [bytes]."""
-    per_item = sum(_item_bytes(wf) for wf in wire_fields(cls) if wf.rule.kind == "array")
-    return SCALAR_ALLOWANCE + cls.MAX_ITEMS * per_item
+    found = _MAX_BYTES.get(cls)
+    if found is None:  # computed once per class: every decode asks
+        per_item = sum(_item_bytes(wf) for wf in wire_fields(cls) if wf.rule.kind == "array")
+        found = _MAX_BYTES[cls] = SCALAR_ALLOWANCE + cls.MAX_ITEMS * per_item
+    return found
+
+
+_MAX_BYTES: dict[type[Message], int] = {}
 
 
 def _item_bytes(wf: WireField) -> int:
@@ -119,14 +126,14 @@ def encode(msg: Message) -> bytes:
     if SCHEMAS.get(getattr(cls, "SCHEMA", "")) is not cls:
         raise EncodeError(f"not a himm message: {cls.__name__}")
     try:
-        # Messages validate on construction; rebuilding re-runs that, catching fields
-        # swapped with object.__setattr__ or arrays made writable and changed since.
-        checked = cls(**{wf.name: getattr(msg, wf.name) for wf in wire_fields(cls)})
+        # Messages validate on construction; checking again (what construction does,
+        # without building a second message) catches fields swapped with
+        # object.__setattr__ or arrays made writable and changed since.
+        values = checked_values(msg)
     except MessageError as exc:
         raise EncodeError(f"{cls.SCHEMA}: {exc}") from None
     obj: dict[str, Any] = {"schema": cls.SCHEMA, "v": cls.VERSION}
-    for wf in wire_fields(cls):
-        value = getattr(checked, wf.name)
+    for wf, value in zip(wire_fields(cls), values, strict=True):
         if wf.rule.kind == "array":
             # A byte view, not .tobytes(): msgpack packs any buffer as bin, and a
             # snapshot's cells are 128 MiB we need not copy twice.
@@ -248,7 +255,7 @@ def _unpack_array(cls: type[Message], wf: WireField, raw: Any) -> np.ndarray:
     assert dtype is not None
     if not isinstance(raw, bytes):
         raise DecodeError(f"{wf.name}: must be bin (packed {dtype} array), got {_wire_type(raw)}", cls.SCHEMA)
-    item = _item_bytes(wf)
+    item = _ITEM_BYTES.get(dtype, 0) * wf.rule.columns or _item_bytes(wf)
     if len(raw) % item:
         raise DecodeError(
             f"{wf.name}: bin of {len(raw)} bytes is not a whole number of {item}-byte elements",
@@ -260,6 +267,14 @@ def _unpack_array(cls: type[Message], wf: WireField, raw: Any) -> np.ndarray:
     array = np.frombuffer(raw, dtype=dtype)
     return array.reshape(n, wf.rule.columns) if wf.rule.columns > 1 else array
 
+
+#: Bytes per element of each array dtype of the contract (looked up per array decoded).
+_ITEM_BYTES = {
+    wf.rule.dtype: np.dtype(wf.rule.dtype).itemsize
+    for cls in MESSAGE_TYPES
+    for wf in wire_fields(cls)
+    if wf.rule.dtype is not None
+}
 
 _WIRE_TYPE_NAMES = {
     type(None): "nil",

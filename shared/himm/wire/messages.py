@@ -133,6 +133,11 @@ def _wire(rule: Rule) -> Any:
     return field(metadata={"rule": rule})
 
 
+#: Texts a rule remembers as valid (each at most this long): bounded whatever arrives.
+_MAX_REMEMBERED_TEXTS = 1024
+_MAX_REMEMBERED_CHARS = 64
+
+
 def _text_rule(
     *,
     max_chars: int = MAX_TEXT_CHARS,
@@ -141,10 +146,22 @@ def _text_rule(
     also: tuple[str, ...] = (),
     choices: tuple[str, ...] | None = None,
 ) -> Rule:
+    passed: set[str] = set()  # texts that passed, for the ids and frames every message repeats
+
     def check(name: str, value: Any) -> str:
+        if type(value) is str and value in passed:
+            return value
         if not isinstance(value, str):
             raise MessageError(f"{name}: must be a string, got {_type_name(value)}")
         text = str(value)  # np.str_ -> str
+        text = _checked_text(name, text)
+        if len(text) <= _MAX_REMEMBERED_CHARS:
+            if len(passed) >= _MAX_REMEMBERED_TEXTS:  # hostile input costs a bounded set
+                passed.clear()
+            passed.add(text)
+        return text
+
+    def _checked_text(name: str, text: str) -> str:
         if text in also:
             return text
         if choices is not None:
@@ -179,6 +196,8 @@ def _text_rule(
 
 def _int_rule(lo: int, hi: int) -> Rule:
     def check(name: str, value: Any) -> int:
+        if type(value) is int and lo <= value <= hi:  # the common case, before the general one
+            return value
         # bool is an int subclass in Python, but true/false is not a number on the wire.
         if isinstance(value, bool | np.bool_) or not isinstance(value, int | np.integer):
             raise MessageError(f"{name}: must be an integer, got {_type_name(value)}")
@@ -194,6 +213,9 @@ def _float_rule(*, lo: float | None = None, lo_open: bool = False) -> Rule:
     """A finite float; optionally ``> lo`` (lo_open) or ``>= lo``."""
 
     def check(name: str, value: Any) -> float:
+        if type(value) is float and value - value == 0.0:  # finite (inf - inf and NaN are NaN)
+            if lo is None or (value > lo if lo_open else value >= lo):
+                return value
         if isinstance(value, bool | np.bool_) or not isinstance(
             value, int | float | np.integer | np.floating
         ):
@@ -214,6 +236,8 @@ def _float_rule(*, lo: float | None = None, lo_open: bool = False) -> Rule:
 
 def _bool_rule() -> Rule:
     def check(name: str, value: Any) -> bool:
+        if type(value) is bool:
+            return value
         if not isinstance(value, bool | np.bool_):
             raise MessageError(f"{name}: must be true or false, got {_type_name(value)}")
         return bool(value)
@@ -345,19 +369,8 @@ class Message:
     MAX_ITEMS: ClassVar[int] = 0
 
     def __post_init__(self) -> None:
-        length_of: dict[str, int] = {}
-        for wf in wire_fields(type(self)):
-            value = wf.rule.check(wf.name, getattr(self, wf.name))
-            object.__setattr__(self, wf.name, value)  # frozen: normalise in place once
-            if wf.rule.kind == "array":
-                length_of[wf.name] = len(value)
-        if length_of:
-            (first, n), *rest = length_of.items()
-            for other, m in rest:
-                if m != n:
-                    raise MessageError(f"{other}: has {m} elements but {first} has {n}")
-            if not self.MIN_ITEMS <= n <= self.MAX_ITEMS:
-                raise MessageError(f"{first}: must have {self.MIN_ITEMS}..{self.MAX_ITEMS} elements, got {n}")
+        for name, value in zip(_names(type(self)), checked_values(self), strict=True):
+            object.__setattr__(self, name, value)  # frozen: normalise in place once
 
     def __eq__(self, other: object) -> bool:
         if type(other) is not type(self):
@@ -381,7 +394,37 @@ class Message:
         return (type(self), tuple(args))
 
 
+def checked_values(message: Message) -> list[Any]:
+    """The message's field values in wire order, each checked (and normalised) by its
+    rule, the arrays' lengths against each other and the class's limits: what
+    construction does, without making a message (the codec re-checks one before it
+    encodes it). Raises :class:`MessageError`."""
+    cls = type(message)
+    values = []
+    n: int | None = None
+    first = ""
+    for wf in wire_fields(cls):
+        value = wf.rule.check(wf.name, getattr(message, wf.name))
+        values.append(value)
+        if wf.rule.kind == "array":
+            if n is None:
+                n, first = len(value), wf.name
+            elif len(value) != n:
+                raise MessageError(f"{wf.name}: has {len(value)} elements but {first} has {n}")
+    if n is not None and not cls.MIN_ITEMS <= n <= cls.MAX_ITEMS:
+        raise MessageError(f"{first}: must have {cls.MIN_ITEMS}..{cls.MAX_ITEMS} elements, got {n}")
+    return values
+
+
+def _names(cls: type[Message]) -> tuple[str, ...]:
+    found = _NAMES.get(cls)
+    if found is None:
+        found = _NAMES[cls] = tuple(wf.name for wf in wire_fields(cls))
+    return found
+
+
 _WIRE_FIELDS: dict[type[Message], tuple[WireField, ...]] = {}
+_NAMES: dict[type[Message], tuple[str, ...]] = {}
 
 
 def wire_fields(cls: type[Message]) -> tuple[WireField, ...]:
