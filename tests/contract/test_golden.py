@@ -50,7 +50,11 @@ def test_vectors_exist_for_every_schema() -> None:
     assert covered == set(SCHEMAS)
     for name in VECTORS:
         assert (GOLDEN / f"{name}.json").is_file(), name
-        assert re.fullmatch(r"himm\.[a-z_]+_v1(_[a-z]+)?", name), name
+        match = re.fullmatch(r"(himm\.[a-z_]+)_v([0-9]+)(_[a-z]+)?", name)
+        assert match, name
+        # The name says the schema and version the vector is of.
+        msg = decode((GOLDEN / f"{name}.msgpack").read_bytes())
+        assert (match.group(1), int(match.group(2))) == (msg.SCHEMA, msg.VERSION), name
 
 
 @pytest.mark.parametrize("name", VECTORS)
@@ -120,7 +124,7 @@ def test_readme_documents_every_topic_schema_and_field() -> None:
             assert f"| `{wf.name}` |" in section, (cls.SCHEMA, wf.name)
     assert "himm/{robot}/alive/{service}" in readme
     for name in VECTORS:
-        assert name in readme or "<schema>_v1" in readme
+        assert name in readme or "<schema>_v<version>" in readme
 
 
 def _section(readme: str, schema: str) -> str:

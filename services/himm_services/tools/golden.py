@@ -30,6 +30,7 @@ from himm.wire.messages import (
     MAX_COUNTER_KEY_CHARS,
     MAX_COUNTERS,
     MAX_TEXT_CHARS,
+    SNAPSHOT_TILE_CELLS,
     UINT64_MAX,
     DriveCommand,
     Goal,
@@ -146,6 +147,16 @@ def _histogram_density() -> np.ndarray:
     return density
 
 
+def _snapshot_states() -> np.ndarray:
+    """Two tiles of the example snapshot chunk: the cells of the grid-delta example that
+    fall in tiles (0, -1) and (-1, -1), state 1 + CV, every other cell unknown (0)."""
+    states = np.zeros((2, SNAPSHOT_TILE_CELLS), dtype=np.uint8)
+    states[0, 63 * 64 + 0] = 1 + 12  # cell (0, -1): lx 0, ly 63
+    states[1, 63 * 64 + 63] = 1 + 1  # cell (-1, -1): lx 63, ly 63
+    states[1, 0] = 1 + 0  # cell (-64, -64): known, CV 0
+    return states
+
+
 def examples() -> dict[str, Message]:
     """Vector name -> example message: a typical one per schema plus edge cases."""
     sonar = SonarScan(
@@ -229,25 +240,35 @@ def examples() -> dict[str, Message]:
             cells=np.zeros((0, 2), dtype=np.int32),
             values=np.array([], dtype=np.uint8),
         ),
-        "himm.grid_snapshot_v1": GridSnapshot(
+        "himm.grid_snapshot_v2": GridSnapshot(
             robot_id="carmel",
             map_id="carmel-20231114T221320Z",
             seq=17,
             stamp_ns=T0 + 160_000_000,
             frame_id="map",
             cell_size_m=0.1,
-            cells=cells,
-            values=cvs,
+            snapshot_id=3,
+            chunk=1,
+            chunks=2,
+            total_tiles=3,
+            first_tile=1,
+            tiles=np.array([[0, -1], [-1, -1]], dtype=np.int32),
+            states=_snapshot_states(),
         ),
-        "himm.grid_snapshot_v1_empty": GridSnapshot(
+        "himm.grid_snapshot_v2_empty": GridSnapshot(
             robot_id="carmel",
             map_id="carmel-20231114T221320Z",
             seq=0,
             stamp_ns=T0,
             frame_id="map",
             cell_size_m=0.1,
-            cells=np.zeros((0, 2), dtype=np.int32),
-            values=np.array([], dtype=np.uint8),
+            snapshot_id=1,
+            chunk=0,
+            chunks=1,
+            total_tiles=0,
+            first_tile=0,
+            tiles=np.zeros((0, 2), dtype=np.int32),
+            states=np.zeros((0, SNAPSHOT_TILE_CELLS), dtype=np.uint8),
         ),
         "himm.vfh_histogram_v1": PolarHistogram(
             robot_id="carmel",
@@ -402,6 +423,7 @@ def invalid_examples() -> dict[str, tuple[bytes, dict[str, Any]]]:
     odom = _example(ex, "himm.odometry_v1", Odometry)
     goal = _example(ex, "himm.goal_v1", Goal)
     delta = _example(ex, "himm.grid_delta_v1", GridDelta)
+    chunk = _example(ex, "himm.grid_snapshot_v2", GridSnapshot)
     hist = _example(ex, "himm.vfh_histogram_v1", PolarHistogram)
     drive = _example(ex, "himm.drive_cmd_v1", DriveCommand)
     status = _example(ex, "himm.status_v1", ServiceStatus)
@@ -492,6 +514,55 @@ def invalid_examples() -> dict[str, tuple[bytes, dict[str, Any]]]:
             "himm.grid_delta",
             "cells",
             "packed arrays must be bin, not msgpack arrays",
+        ),
+        (
+            "snapshot_version_1",
+            _mutated(chunk, v=1),
+            "himm.grid_snapshot",
+            "v",
+            "version 1 (one message of cell lists) is replaced by chunked version 2",
+        ),
+        (
+            "snapshot_chunk_out_of_range",
+            _mutated(chunk, chunk=2),
+            "himm.grid_snapshot",
+            "chunk",
+            "chunk must be below chunks",
+        ),
+        (
+            "snapshot_tiles_beyond_total",
+            _mutated(chunk, first_tile=2),
+            "himm.grid_snapshot",
+            "tiles",
+            "first_tile + n must not exceed total_tiles",
+        ),
+        (
+            "snapshot_state_over_16",
+            _mutated(chunk, states=bytes([17]) + chunk.states.tobytes()[1:]),
+            "himm.grid_snapshot",
+            "states",
+            "a state is 0 (unknown) or 1 + CV, at most 16",
+        ),
+        (
+            "snapshot_ragged_states",
+            _mutated(chunk, states=chunk.states.tobytes()[:-1]),
+            "himm.grid_snapshot",
+            "states",
+            "not a whole number of 4096-cell tiles",
+        ),
+        (
+            "snapshot_too_many_tiles",
+            _mutated(
+                chunk,
+                total_tiles=300,
+                chunks=2,
+                first_tile=0,
+                tiles=bytes(8 * 225),
+                states=bytes(4096 * 225),
+            ),
+            "himm.grid_snapshot",
+            "tiles",
+            "at most 224 tiles per chunk (< 1 MiB)",
         ),
         (
             "scan_nan_range",

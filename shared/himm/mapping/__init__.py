@@ -5,6 +5,7 @@
 * :mod:`~himm.mapping.grid` -- the sparse, tiled histogram grid, with deltas and
   snapshots; :mod:`~himm.mapping.kernels` its compiled update loops;
 * :mod:`~himm.mapping.reference` -- the rule in plain Python, the kernels' reference;
+* :mod:`~himm.mapping.snapshots` -- snapshots as bounded chunks, and their assembler;
 * :mod:`~himm.mapping.replica` -- a grid kept from sequenced deltas and snapshots.
 
 May import: himm.sensing, himm.wire.

@@ -359,6 +359,48 @@ class HistogramGrid:
             np.array_equal(a_xy[a_order], b_xy[b_order]) and np.array_equal(a_cv[a_order], b_cv[b_order])
         )
 
+    # ------------------------------------------------------------------ whole tiles
+    def known_tiles(self) -> tuple[CellArray, ValueArray]:
+        """Every tile holding a known cell, as (tiles int32[k, 2] of (tx, ty), states
+        uint8[k, 64, 64]) in allocation order; a state is 0 (unknown) or 1 + CV, and
+        ``states[j, ly, lx]`` is cell (64 tx + lx, 64 ty + ly). A copy (a snapshot's body)."""
+        n = self.tile_count
+        used = np.flatnonzero(self._cells[:n].reshape(n, kernels.TILE_CELLS).any(axis=1))
+        tiles = self._table()[used, : kernels.T_Y + 1].astype(np.int32)
+        return tiles, self._cells[used]
+
+    def put_tiles(self, tiles: npt.ArrayLike, states: npt.ArrayLike) -> None:
+        """Overwrite whole tiles (as :meth:`known_tiles` gives them): a replica's install of
+        a snapshot. Cells whose state changes are stamped as changed, like apply_delta.
+
+        Raises:
+            ValueError: shapes disagree, a state exceeds 1 + cv_max, or the tiles would
+                stretch the map beyond MAX_DIRECTORY_SPAN.
+        """
+        txy = np.ascontiguousarray(tiles, dtype=np.int64).reshape(-1, 2)
+        blocks = np.asarray(states, dtype=np.uint8).reshape(-1, kernels.TILE, kernels.TILE)
+        k = txy.shape[0]
+        if blocks.shape[0] != k:
+            raise ValueError(f"{k} tiles but {blocks.shape[0]} state blocks")
+        if k == 0:
+            return
+        if int(blocks.max()) > self.params.cv_max + 1:
+            raise ValueError(f"states must lie in 0..{self.params.cv_max + 1}")
+        lo, hi = txy.min(axis=0), txy.max(axis=0)
+        self._index[kernels.I_BOX : kernels.I_BOX + 4] = (lo[0], lo[1], hi[0], hi[1])
+        if not self._make_room(kernels.NEED_DIRECTORY):  # one growth for the whole box
+            raise ValueError("the tiles lie beyond the map's largest extent")
+        if self._cells.shape[0] < self.tile_count + k:
+            self._grow_pool(self.tile_count + k)
+        capacity = self._cells.shape[0]
+        slots = np.array([kernels.ensure_tile(self._index, capacity, tx, ty) for tx, ty in txy.tolist()])
+        epoch = self._epoch
+        changed = self._cells[slots] != blocks
+        self._stamps[slots] = np.where(changed, np.uint32(epoch), self._stamps[slots])
+        self._cells[slots] = blocks
+        touched = slots[changed.reshape(k, -1).any(axis=1)]
+        self._table()[touched, kernels.T_STAMP] = epoch
+
     # ------------------------------------------------------------------ storage
     def _state(self, ix: int, iy: int) -> int:
         slot = self._slot(ix >> kernels.TILE_SHIFT, iy >> kernels.TILE_SHIFT)
@@ -439,8 +481,8 @@ class HistogramGrid:
         self._index = kernels.index_of(self._epoch, self.tile_count, (lo_x, lo_y), grown, self._table())
         return True
 
-    def _grow_pool(self) -> None:
-        capacity = self._cells.shape[0] * 2
+    def _grow_pool(self, at_least: int = 0) -> None:
+        capacity = max(self._cells.shape[0] * 2, at_least)
         n = self.tile_count
 
         def grown(array: np.ndarray) -> np.ndarray:

@@ -20,8 +20,10 @@ It always converges, whatever arrives (a buggy or forged delta included):
   for a snapshot (``conflicts``). Digests of the last ``window`` deltas are kept.
 
 Pure state machine: the service decides how to fetch a snapshot when
-:attr:`GridReplica.needs_snapshot` is set. :func:`delta_since` and :func:`snapshot_of`
-are the mapper's side: the messages a replica is kept from.
+:attr:`GridReplica.needs_snapshot` is set; a snapshot reaches it whole, put together from
+its chunks by a :class:`~himm.mapping.snapshots.SnapshotAssembler`. :func:`delta_since`
+and :func:`~himm.mapping.snapshots.snapshot_of` are the mapper's side: what a replica is
+kept from.
 """
 
 from __future__ import annotations
@@ -31,9 +33,11 @@ from collections import OrderedDict, deque
 from dataclasses import dataclass
 from enum import Enum
 
-from himm.mapping.certainty import HimmParams
 from himm.mapping.grid import HistogramGrid
-from himm.wire.messages import GridDelta, GridSnapshot
+from himm.mapping.snapshots import Snapshot, snapshot_of
+from himm.wire.messages import GridDelta
+
+__all__ = ["DeltaOutcome", "GridReplica", "ReplicaCounters", "ReplicaState", "delta_since", "snapshot_of"]
 
 
 class ReplicaState(Enum):
@@ -120,12 +124,12 @@ class GridReplica:
         self._buffer_delta(delta)
         return DeltaOutcome.BUFFERED
 
-    def on_snapshot(self, snapshot: GridSnapshot) -> None:
-        """Replace the grid with a snapshot, then apply the buffered deltas that follow it
-        without a hole; every other buffered delta is discarded (counted)."""
+    def on_snapshot(self, snapshot: Snapshot) -> None:
+        """Replace the grid with a (whole, assembled) snapshot, then apply the buffered
+        deltas that follow it without a hole; every other buffered delta is discarded
+        (counted). ValueError (and nothing changed) if its tiles cannot form a grid."""
         self._check_robot(snapshot.robot_id)
-        grid = HistogramGrid(HimmParams(cell_size=snapshot.cell_size_m))
-        grid.apply_delta(snapshot.cells, snapshot.values)
+        grid = snapshot.grid()
         self.grid = grid
         self.map_id = snapshot.map_id
         self.seq = snapshot.seq
@@ -206,20 +210,3 @@ def delta_since(
         values=values,
     )
     return delta, grid.checkpoint()
-
-
-def snapshot_of(
-    grid: HistogramGrid, robot_id: str, map_id: str, seq: int, stamp_ns: int, frame_id: str = "map"
-) -> GridSnapshot:
-    """Every known cell of ``grid``, as of delta ``seq``."""
-    cells, values = grid.known_cells()
-    return GridSnapshot(
-        robot_id=robot_id,
-        map_id=map_id,
-        seq=seq,
-        stamp_ns=stamp_ns,
-        frame_id=frame_id,
-        cell_size_m=grid.cell_size,
-        cells=cells,
-        values=values,
-    )

@@ -1,4 +1,4 @@
-"""The messages of the himm wire contract, version 1: one frozen dataclass per schema.
+"""The messages of the himm wire contract: one frozen dataclass per schema.
 
 Conventions shared by every message (the language-neutral statement is
 ``proto/README.md``):
@@ -43,7 +43,7 @@ import numpy.typing as npt
 
 # ---------------------------------------------------------------------- limits
 
-#: Version of every schema in this module.
+#: Version of every schema in this module but :class:`GridSnapshot` (version 2: chunked).
 VERSION = 1
 
 #: Longest free-text string, in Unicode code points (so at most 4x as many UTF-8 bytes).
@@ -493,20 +493,57 @@ class GridDelta(Message):
     values: ByteArray = _wire(_VALUES)
 
 
+#: Cells per side of a snapshot tile (the histogram grid's own tile).
+SNAPSHOT_TILE = 64
+#: Cells of one snapshot tile.
+SNAPSHOT_TILE_CELLS = SNAPSHOT_TILE * SNAPSHOT_TILE
+#: Largest state of a snapshot cell: 0 is unknown, 1 + CV for a known cell (CV 0..15).
+MAX_SNAPSHOT_STATE = 16
+#: Tiles a whole snapshot may declare: 2**20 tiles = 4 Gi cells (6.7 km square at
+#: 10 cm). A receiver bounds what it accepts far below this (a maximum map size).
+MAX_SNAPSHOT_TILES = 1_048_576
+#: Largest |tile coordinate|, so every cell index (64 * tile + 63) fits int32.
+MAX_TILE_COORDINATE = 2**25 - 1
+#: Tiles per chunk: 224 tiles keep an encoded chunk under 1 MiB (SNAPSHOT_CHUNK_BYTES).
+MAX_CHUNK_TILES = 224
+#: Bound on the encoded size of one snapshot chunk [bytes].
+SNAPSHOT_CHUNK_BYTES = 1024 * 1024
+
+
 @dataclass(frozen=True, eq=False, slots=True)
 class GridSnapshot(Message):
-    """Every known cell of the grid: the reply of the ``himm/{robot}/grid/snapshot`` queryable.
+    """One chunk of a snapshot of the grid (version 2): a bounded part of every known tile.
 
-    Applying the deltas seq+1, seq+2, ... of the same map_id to it reproduces the
-    mapper's grid. 0 <= n <= 16_777_216 cells. Fields as in :class:`GridDelta`,
+    A snapshot is the reply stream of the ``himm/{robot}/grid/snapshot`` queryable: the
+    mapper answers one query with ``chunks`` replies, chunk 0 .. chunks-1, all with the
+    same ``map_id``, ``snapshot_id``, ``seq``, header and ``total_tiles``. Each carries
+    0..224 whole 64 x 64-cell tiles, so an encoded chunk stays under 1 MiB whatever the
+    map's size. Applying the deltas seq+1, seq+2, ... of the same map_id to the
+    reassembled tiles reproduces the mapper's grid. Fields as in :class:`GridDelta`,
     except:
 
     Attributes:
         seq: newest delta seq the snapshot includes; 0 if none yet (uint64).
+        snapshot_id: identifies one snapshot among the sender's (uint64); every chunk
+            of it carries the same value.
+        chunk: index of this chunk, 0 <= chunk < chunks.
+        chunks: number of chunks of the snapshot, 1..total_tiles (1 for an empty map).
+        total_tiles: tiles of the whole snapshot, 0..1_048_576.
+        first_tile: index of this chunk's first tile in the snapshot's tile sequence;
+            first_tile + n <= total_tiles. The chunks' ranges tile 0..total_tiles-1
+            without overlap.
+        tiles: (n, 2) int32, columns tx, ty: tile (tx, ty) holds the cells
+            ix = 64 tx + lx, iy = 64 ty + ly for lx, ly in 0..63; |tx|, |ty| < 2**25.
+            No tile appears twice in a snapshot. A chunk of a non-empty snapshot has
+            n >= 1.
+        states: (n, 4096) uint8: the cells of each tile row by row from the lowest y,
+            ``states[k, 64 ly + lx]``; 0 = unknown, 1 + CV (1..16) = known with that CV.
+            A tile with no known cell may be left out.
     """
 
     SCHEMA: ClassVar[str] = "himm.grid_snapshot"
-    MAX_ITEMS: ClassVar[int] = 16_777_216
+    VERSION: ClassVar[int] = 2
+    MAX_ITEMS: ClassVar[int] = MAX_CHUNK_TILES
 
     robot_id: str = _wire(_ROBOT_ID)
     map_id: str = _wire(_MAP_ID)
@@ -514,8 +551,35 @@ class GridSnapshot(Message):
     stamp_ns: int = _wire(_INT64)
     frame_id: str = _wire(_FRAME)
     cell_size_m: float = _wire(_POSITIVE)
-    cells: CellArray = _wire(_CELLS)
-    values: ByteArray = _wire(_VALUES)
+    snapshot_id: int = _wire(_UINT64)
+    chunk: int = _wire(_int_rule(0, MAX_SNAPSHOT_TILES - 1))
+    chunks: int = _wire(_int_rule(1, MAX_SNAPSHOT_TILES))
+    total_tiles: int = _wire(_int_rule(0, MAX_SNAPSHOT_TILES))
+    first_tile: int = _wire(_int_rule(0, MAX_SNAPSHOT_TILES))
+    tiles: CellArray = _wire(_array_rule("<i4", columns=2))
+    states: ByteArray = _wire(_array_rule("u1", columns=SNAPSHOT_TILE_CELLS))
+
+    def __post_init__(self) -> None:
+        Message.__post_init__(self)
+        n = len(self.tiles)
+        if self.chunk >= self.chunks:
+            raise MessageError(f"chunk: must be below chunks ({self.chunks}), got {self.chunk}")
+        if self.chunks > max(1, self.total_tiles):
+            raise MessageError(
+                f"chunks: at most max(1, total_tiles) = {max(1, self.total_tiles)}, got {self.chunks}"
+            )
+        if self.first_tile + n > self.total_tiles:
+            raise MessageError(
+                f"tiles: first_tile {self.first_tile} + {n} tiles exceeds total_tiles {self.total_tiles}"
+            )
+        if n == 0 and self.total_tiles > 0:
+            raise MessageError("tiles: a chunk of a non-empty snapshot must carry at least one tile")
+        if n and int(np.abs(self.tiles.astype(np.int64)).max()) > MAX_TILE_COORDINATE:
+            raise MessageError(
+                f"tiles: coordinates must lie in -{MAX_TILE_COORDINATE}..{MAX_TILE_COORDINATE}"
+            )
+        if n and int(self.states.max()) > MAX_SNAPSHOT_STATE:
+            raise MessageError(f"states: must be 0..{MAX_SNAPSHOT_STATE}, got {int(self.states.max())}")
 
 
 @dataclass(frozen=True, eq=False, slots=True)

@@ -9,7 +9,8 @@ from hypothesis import strategies as st
 
 from himm.mapping.grid import HistogramGrid
 from himm.mapping.replica import DeltaOutcome, GridReplica, ReplicaState, delta_since, snapshot_of
-from himm.wire.messages import GridDelta, GridSnapshot
+from himm.mapping.snapshots import Snapshot
+from himm.wire.messages import GridDelta
 
 
 class Mapper:
@@ -30,7 +31,7 @@ class Mapper:
         delta, self.point = delta_since(self.grid, self.point, "r1", self.map_id, self.seq, self.seq)
         return delta
 
-    def snapshot(self) -> GridSnapshot:
+    def snapshot(self) -> Snapshot:
         return snapshot_of(self.grid, "r1", self.map_id, self.seq, self.seq)
 
 

@@ -33,7 +33,10 @@ from himm.wire.codec import (
 from himm.wire.messages import (
     INT64_MAX,
     INT64_MIN,
+    MAX_TILE_COORDINATE,
     MESSAGE_TYPES,
+    SNAPSHOT_CHUNK_BYTES,
+    SNAPSHOT_TILE_CELLS,
     UINT64_MAX,
     DriveCommand,
     Goal,
@@ -94,18 +97,41 @@ def odometries(draw: st.DrawFn) -> Odometry:
 
 
 @st.composite
-def grids(draw: st.DrawFn, cls: type[GridDelta] | type[GridSnapshot]) -> Message:
+def grids(draw: st.DrawFn) -> GridDelta:
     n = draw(st.integers(0, 16))
-    seq = draw(st.integers(1, UINT64_MAX) if cls is GridDelta else u64)
-    return cls(
+    return GridDelta(
         robot_id=draw(ids),
         map_id=draw(ids),
-        seq=seq,
+        seq=draw(st.integers(1, UINT64_MAX)),
         stamp_ns=draw(i64),
         frame_id=draw(frames),
         cell_size_m=draw(positive),
         cells=draw(hnp.arrays(np.int32, (n, 2))),
         values=draw(hnp.arrays(np.uint8, n)),
+    )
+
+
+@st.composite
+def snapshot_chunks(draw: st.DrawFn) -> GridSnapshot:
+    """Any valid chunk: n tiles at first_tile of total_tiles, chunk of chunks."""
+    n = draw(st.integers(0, 3))
+    total = draw(st.integers(n, 100_000)) if n else 0
+    chunks = draw(st.integers(1, max(1, total)))
+    coordinate = st.integers(-MAX_TILE_COORDINATE, MAX_TILE_COORDINATE)
+    return GridSnapshot(
+        robot_id=draw(ids),
+        map_id=draw(ids),
+        seq=draw(u64),
+        stamp_ns=draw(i64),
+        frame_id=draw(frames),
+        cell_size_m=draw(positive),
+        snapshot_id=draw(u64),
+        chunk=draw(st.integers(0, chunks - 1)),
+        chunks=chunks,
+        total_tiles=total,
+        first_tile=draw(st.integers(0, total - n)),
+        tiles=draw(hnp.arrays(np.int32, (n, 2), elements=coordinate)),
+        states=draw(hnp.arrays(np.uint8, (n, SNAPSHOT_TILE_CELLS), elements=st.integers(0, 16))),
     )
 
 
@@ -157,8 +183,8 @@ STRATEGIES: dict[type[Message], st.SearchStrategy[Any]] = {
     SonarScan: sonar_scans(),
     Odometry: odometries(),
     SimTruth: sim_truths(),
-    GridDelta: grids(GridDelta),
-    GridSnapshot: grids(GridSnapshot),
+    GridDelta: grids(),
+    GridSnapshot: snapshot_chunks(),
     PolarHistogram: histograms(),
     DriveCommand: drive_commands(),
     Goal: goals(),
@@ -243,7 +269,7 @@ def test_wire_layout(msg: Message) -> None:
     pairs = msgpack.unpackb(encode(msg), raw=False, object_pairs_hook=list)
     names = [key for key, _ in pairs]
     assert names == ["schema", "v", *(wf.name for wf in wire_fields(type(msg)))]
-    assert pairs[0][1] == msg.SCHEMA and pairs[1][1] == 1
+    assert pairs[0][1] == msg.SCHEMA and pairs[1][1] == msg.VERSION
     for (name, value), wf in zip(pairs[2:], wire_fields(type(msg)), strict=True):
         if wf.rule.kind == "array":
             assert isinstance(value, bytes), name
@@ -263,7 +289,7 @@ def test_every_schema_is_registered() -> None:
         "himm.sim_truth",
     }
     assert set(SCHEMAS.values()) == set(MESSAGE_TYPES) == set(STRATEGIES)
-    assert all(cls.VERSION == 1 for cls in MESSAGE_TYPES)
+    assert {cls: cls.VERSION for cls in MESSAGE_TYPES if cls.VERSION != 1} == {GridSnapshot: 2}
 
 
 def test_encoding_names() -> None:
@@ -487,14 +513,17 @@ def test_scan_reading_limit() -> None:
 
 def test_delta_cell_limit() -> None:
     n = 1_048_576 + 1
+    obj = wire_dict(DELTA) | {"cells": bytes(8 * (n - 1)), "values": bytes(n)}
+    assert "values: 1048577 elements, over the limit of 1048576" in reason_of(pack(obj))
+    # The delta's cells are the longest legal bin: one element more is refused unpacked.
     obj = wire_dict(DELTA) | {"cells": bytes(8 * n), "values": bytes(n)}
-    assert "cells: 1048577 elements, over the limit of 1048576" in reason_of(pack(obj))
+    assert "exceeds max_bin_len" in reason_of(pack(obj))
 
 
 def test_total_size_limit() -> None:
     limit = max_message_bytes(Odometry)
-    assert limit < max_message_bytes(GridDelta) < max_message_bytes(GridSnapshot)
-    assert max_message_bytes(GridSnapshot) == MAX_MESSAGE_BYTES
+    assert limit < max_message_bytes(GridSnapshot) <= SNAPSHOT_CHUNK_BYTES < max_message_bytes(GridDelta)
+    assert max_message_bytes(GridDelta) == MAX_MESSAGE_BYTES
     # Checked before unpacking when the caller names the class...
     assert "over the limit" in reason_of(b"\x00" * (limit + 1), Odometry)
     # ... and once the schema is read otherwise: big unknown extras don't get through.
@@ -587,7 +616,7 @@ def test_equality_and_hashing() -> None:
     assert SCAN == copy.deepcopy(SCAN)
     assert SCAN != SCAN.__class__(**{**_fields(SCAN), "range_m": [1.5, 2.0]})
     assert GOAL != Odometry("carmel", 0, 0, "map", 5.0, -2.25, 0.0, 0.0, 0.0)
-    assert DELTA != GridSnapshot(**_fields(DELTA))  # same fields, other schema
+    assert DELTA != Odometry("carmel", 0, 0, "map", 5.0, -2.25, 0.0, 0.0, 0.0)  # other schema
     with pytest.raises(TypeError):
         hash(GOAL)
 
