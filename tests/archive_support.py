@@ -26,10 +26,11 @@ import numpy as np
 import zenoh
 
 from himm.mapping.grid import HistogramGrid
-from himm.mapping.replica import delta_since, snapshot_of
+from himm.mapping.replica import delta_since
+from himm.mapping.snapshots import snapshot_chunks, snapshot_of
 from himm.wire import keys
 from himm.wire.messages import GridDelta, GridSnapshot
-from himm_services.runtime.bus import Bus, Flow, Inbox, reply
+from himm_services.runtime.bus import Bus, Flow, Inbox, reply_many
 from himm_services.runtime.settings import HimmSettings
 from himm_services.tools.bench.workload import sonar_readings
 
@@ -68,6 +69,7 @@ class BusMapper:
         self.lock = threading.Lock()
         self.answering = True
         self.snapshots_served = 0
+        self.snapshot_ids = 0
         self._new_map(map_id)
         self._readings = sonar_readings(50_000, seed=readings_seed)
         self._cursor = 0
@@ -127,9 +129,12 @@ class BusMapper:
             grid.apply_delta(cells, values)
         return grid
 
-    def snapshot(self) -> GridSnapshot:
+    def snapshot(self) -> list[GridSnapshot]:
+        """The chunks of the grid's snapshot now (as the mapper service answers)."""
         with self.lock:
-            return snapshot_of(self.grid, self.robot, self.map_id, self.seq, self.seq * 1_000_000)
+            self.snapshot_ids += 1
+            whole = snapshot_of(self.grid, self.robot, self.map_id, self.seq, self.seq * 1_000_000)
+            return snapshot_chunks(whole, self.snapshot_ids)
 
     def _serve(self) -> None:
         while not self._stop.is_set():
@@ -139,7 +144,8 @@ class BusMapper:
             if not self.answering:
                 query.drop()
                 continue
-            reply(query, keys.grid_snapshot_key(self.robot), self.snapshot())
+            key = keys.grid_snapshot_key(self.robot)
+            reply_many(query, [(key, chunk) for chunk in self.snapshot()])
             self.snapshots_served += 1
 
     def close(self) -> None:

@@ -31,7 +31,8 @@ from schemathesis.checks import positive_data_acceptance
 from conftest import free_port
 from himm.export.raster import UNKNOWN_RGB, raster_of
 from himm.mapping.grid import HistogramGrid
-from himm.wire.messages import Goal, GridSnapshot
+from himm.mapping.snapshots import snapshot_of
+from himm.wire.messages import Goal
 from himm_services.archive.api import create_app
 from himm_services.archive.replicas import ArchiveCore, ReplicaRegistry
 from himm_services.archive.settings import ArchiveSettings
@@ -65,22 +66,7 @@ class Archive:
         core = ArchiveCore(self.registry, self.repo, self.counters)
         core.on_liveliness("himm/r2/alive/mapper", True, 0.0)
         [(robot, query)] = core.due_queries(0.0)
-        cells, values = self.grid.known_cells()
-        core.on_snapshot(
-            robot,
-            query,
-            GridSnapshot(
-                robot_id="r2",
-                map_id="live2",
-                seq=3,
-                stamp_ns=1,
-                frame_id="map",
-                cell_size_m=0.1,
-                cells=cells,
-                values=values,
-            ),
-            0.0,
-        )
+        core.on_snapshot(robot, query, snapshot_of(self.grid, "r2", "live2", 3, 1), 0.0)
         self.goals: list[Goal] = []
         self.settings = ArchiveSettings(data_dir=root, api_token=TOKEN, **settings_overrides)
         self.app = create_app(

@@ -20,7 +20,9 @@ from PIL import Image
 from conftest import free_port
 from himm.export.picture import GOAL_RGB, PATH_RGB, ROBOT_RGB, Overlay
 from himm.export.raster import UNKNOWN_RGB, MapRaster
-from himm.wire.messages import Goal, GridSnapshot, Odometry
+from himm.mapping.grid import HistogramGrid
+from himm.mapping.snapshots import snapshot_of
+from himm.wire.messages import Goal, Odometry
 from himm_services.archive.api import create_app
 from himm_services.archive.fleet import FleetBoard
 from himm_services.archive.replicas import ArchiveCore, ReplicaRegistry
@@ -49,21 +51,8 @@ class Served:
         known = np.argwhere(self.raster.state > 0)
         cells = known[:, ::-1].astype(np.int32)  # (ix, iy)
         values = (self.raster.state[known[:, 0], known[:, 1]] - 1).astype(np.uint8)
-        core.on_snapshot(
-            robot,
-            query,
-            GridSnapshot(
-                robot_id="r2",
-                map_id="live2",
-                seq=1,
-                stamp_ns=1,
-                frame_id="map",
-                cell_size_m=0.1,
-                cells=cells,
-                values=values,
-            ),
-            0.0,
-        )
+        grid = HistogramGrid.from_cells(cells, values)
+        core.on_snapshot(robot, query, snapshot_of(grid, "r2", "live2", 1, 1), 0.0)
         self.overlays: dict[str, Overlay] = {}
         settings = ArchiveSettings(data_dir=root)
         if fleet is None:  # synthetic overlays, set by the test

@@ -8,9 +8,11 @@ import time
 import numpy as np
 import zenoh
 
+from himm.mapping.grid import HistogramGrid
+from himm.mapping.snapshots import snapshot_chunks, snapshot_of
 from himm.wire import keys
 from himm.wire.messages import DriveCommand, GridSnapshot, ServiceStatus
-from himm_services.runtime.bus import Bus, Flow, Inbound, Inbox, reply
+from himm_services.runtime.bus import Bus, Flow, Inbound, Inbox, reply_many
 from himm_services.runtime.settings import HimmSettings
 
 
@@ -53,30 +55,22 @@ def test_typed_messages_arrive_and_malformed_ones_are_counted(zenoh_port: int) -
 def test_queries_are_answered_from_the_service_thread(zenoh_port: int) -> None:
     a_settings, b_settings = settings_pair(zenoh_port)
     queries: Inbox[zenoh.Query] = Inbox()
-    snapshot = GridSnapshot(
-        robot_id="r1",
-        map_id="m1",
-        seq=4,
-        stamp_ns=1,
-        frame_id="map",
-        cell_size_m=0.1,
-        cells=np.array([[1, 2]], dtype=np.int32),
-        values=np.array([7], dtype=np.uint8),
-    )
+    grid = HistogramGrid.from_cells(np.array([[1, 2], [200, -70], [-1, 5]], np.int32), [7, 0, 15])
+    chunks = snapshot_chunks(snapshot_of(grid, "r1", "m1", 4, 1), snapshot_id=1, tiles_per_chunk=1)
     with Bus(a_settings, "mapper") as mapper, Bus(b_settings, "planner") as planner:
         mapper.queryable(keys.grid_snapshot_key("*"), queries)
 
         def serve() -> None:
             query = queries.take(5.0)
-            if query is not None:
-                reply(query, keys.grid_snapshot_key("r1"), snapshot)
+            if query is not None:  # one reply per chunk, as the mapper answers
+                reply_many(query, [(keys.grid_snapshot_key("r1"), chunk) for chunk in chunks])
 
         worker = threading.Thread(target=serve)
         worker.start()
         time.sleep(0.3)
         got = list(planner.get(keys.grid_snapshot_key("r1"), GridSnapshot, timeout=3.0))
         worker.join()
-        assert len(got) == 1 and got[0] == snapshot
+        assert len(got) == 3 and sorted(got, key=lambda c: c.chunk) == chunks
 
 
 def test_status_and_liveliness(zenoh_port: int) -> None:

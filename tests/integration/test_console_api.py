@@ -23,7 +23,8 @@ from conftest import free_port
 from himm.export.diff import map_diff
 from himm.export.raster import raster_of
 from himm.mapping.grid import HistogramGrid
-from himm.wire.messages import GridDelta, GridSnapshot
+from himm.mapping.snapshots import snapshot_of
+from himm.wire.messages import GridDelta
 from himm_services.archive.api import create_app
 from himm_services.archive.replicas import ArchiveCore, ReplicaRegistry
 from himm_services.archive.settings import ArchiveSettings
@@ -52,11 +53,7 @@ class Archive:
         self.core = ArchiveCore(self.registry, self.repo, Counters())
         self.core.on_liveliness("himm/r2/alive/mapper", True, 0.0)
         [(robot, query)] = self.core.due_queries(0.0)
-        cells, values = self.v1.known_cells()
-        snapshot = GridSnapshot(
-            robot_id="r2", map_id="live2", seq=3, stamp_ns=1, frame_id="map", cell_size_m=0.1,
-            cells=cells, values=values,
-        )  # fmt: skip
+        snapshot = snapshot_of(self.v1, "r2", "live2", 3, 1)
         self.core.on_snapshot(robot, query, snapshot, 0.0)
         settings = ArchiveSettings(data_dir=root, api_token=TOKEN, **overrides)
         self.app = create_app(

@@ -19,8 +19,10 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
 from archive_support import wait_for
+from himm.mapping.grid import HistogramGrid
+from himm.mapping.snapshots import snapshot_chunks, snapshot_of
 from himm.wire import codec, keys
-from himm.wire.messages import DriveCommand, GridDelta, GridSnapshot, Odometry, SonarScan
+from himm.wire.messages import DriveCommand, GridDelta, Odometry, SonarScan
 from himm_services.ros2.bag import Ros2McapWriter
 from himm_services.ros2.recording import Ros2Recording
 from himm_services.runtime.bus import Bus, Inbound, Inbox
@@ -61,7 +63,9 @@ def traffic() -> list[tuple[str, bytes]]:
 
 def test_a_ros2_recording_holds_the_bridges_messages(buses, tmp_path: Path) -> None:
     source, recorder, listener = buses
-    snapshot = codec.encode(GridSnapshot("r1", "m1", 0, T0, "map", 0.1, [[0, 0], [1, 0]], [15, 0]))
+    grid = HistogramGrid.from_cells([[0, 0], [1, 0]], [15, 0])
+    [chunk] = snapshot_chunks(snapshot_of(grid, "r1", "m1", 0, T0), snapshot_id=1)
+    snapshot = codec.encode(chunk)
     answered: list[str] = []
 
     def answer(query) -> None:  # the mapper's part: its snapshot

@@ -445,7 +445,7 @@ def test_when_reads_need_the_token_the_page_asks_for_it_and_then_shows_the_fleet
 
     from conftest import free_port
     from himm.mapping.grid import HistogramGrid
-    from himm.wire.messages import GridSnapshot
+    from himm.mapping.snapshots import snapshot_of
     from himm_services.archive.api import create_app
     from himm_services.archive.replicas import ArchiveCore, ReplicaRegistry
     from himm_services.archive.settings import ArchiveSettings
@@ -458,17 +458,7 @@ def test_when_reads_need_the_token_the_page_asks_for_it_and_then_shows_the_fleet
     [(robot_id, query)] = core.due_queries(0.0)
     grid = HistogramGrid()
     grid.apply_delta([(0, 0), (5, 3), (-4, 2)], [15, 0, 7])
-    cells, values = grid.known_cells()
-    snapshot = GridSnapshot(
-        robot_id="r7",
-        map_id="m7",
-        seq=1,
-        stamp_ns=1,
-        frame_id="map",
-        cell_size_m=0.1,
-        cells=cells,
-        values=values,
-    )
+    snapshot = snapshot_of(grid, "r7", "m7", 1, 1)
     core.on_snapshot(robot_id, query, snapshot, 0.0)
     settings = ArchiveSettings(data_dir=tmp_path, api_token=TOKEN, reads_require_token=True)
     app = create_app(repo, registry, settings, bus_health=lambda: {"connected": True})

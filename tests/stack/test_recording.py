@@ -12,17 +12,19 @@ from stack_support import CORE_SERVICES, busy_cores, client_settings, stack_conf
 from himm.mapping.certainty import HimmParams
 from himm.mapping.grid import HistogramGrid
 from himm.mapping.replica import GridReplica
+from himm.mapping.snapshots import Snapshot, SnapshotAssembler
 from himm.wire import codec, keys
 from himm.wire.messages import GridDelta, GridSnapshot, SonarScan
 from himm_services.runtime.bus import Bus, Inbound, Inbox
+from himm_services.runtime.snapshot_fetch import fetch_snapshot
 from himm_services.tools.recorder import DEFAULT_REPLAY_TOPICS, read_recording, record, replay
 from himm_services.tools.up import Supervisor
 
 pytestmark = pytest.mark.slow
 
 
-def snapshot(bus: Bus) -> GridSnapshot | None:
-    return next(bus.get(keys.grid_snapshot_key("r1"), GridSnapshot, timeout=1.0), None)
+def snapshot(bus: Bus) -> Snapshot | None:
+    return fetch_snapshot(bus, "r1", timeout_s=5.0)
 
 
 def sorted_cells(cells: np.ndarray, values: np.ndarray) -> list[tuple[int, int, int]]:
@@ -55,14 +57,16 @@ def _record_and_replay(tmp_path: Path) -> None:
 
     # The recording holds the mapper's snapshot at its start: with the recorded deltas it
     # is the map at any instant, no gap in between.
-    assert summary.messages["grid_snapshot"] == 1
+    assert summary.messages["grid_snapshot"] == 1  # a small map: one chunk
     with path.open("rb") as stream:
         map_samples = read_recording(stream, ["grid_snapshot", "grid_delta"])
-    replica = GridReplica("r1")
+    replica, assembler = GridReplica("r1"), SnapshotAssembler("r1")
     deltas = [codec.decode(s.payload, GridDelta) for s in map_samples if s.topic == "grid_delta"]
     for sample in map_samples:
         if sample.topic == "grid_snapshot":
-            replica.on_snapshot(codec.decode(sample.payload, GridSnapshot))
+            whole = assembler.add(codec.decode(sample.payload, GridSnapshot), 0.0)
+            assert whole is not None
+            replica.on_snapshot(whole)
         else:
             replica.on_delta(codec.decode(sample.payload, GridDelta))
     assert not replica.needs_snapshot and replica.counters.gaps == 0 and replica.seq == deltas[-1].seq
@@ -91,5 +95,5 @@ def _record_and_replay(tmp_path: Path) -> None:
     finally:
         supervisor.stop()
     assert snap.seq == len(scans)
-    assert sorted_cells(snap.cells, snap.values) == sorted_cells(*expected.known_cells())
-    assert len(snap.values) > 500  # a real map, not two empty ones
+    assert sorted_cells(*snap.grid().known_cells()) == sorted_cells(*expected.known_cells())
+    assert snap.cells > 500  # a real map, not two empty ones

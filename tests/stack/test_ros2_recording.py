@@ -22,6 +22,7 @@ from stack_support import CORE_SERVICES, client_settings, stack_config
 from himm.export.ros import quaternion_yaw
 from himm.mapping.certainty import CV_MAX, PERMANENT_CV
 from himm.mapping.replica import GridReplica
+from himm.mapping.snapshots import SnapshotAssembler
 from himm.wire import codec, keys
 from himm.wire.messages import GridDelta, GridSnapshot
 from himm_services.runtime.bus import Bus, Inbound, Inbox
@@ -149,11 +150,13 @@ def _compare_maps(maps: list[Any], lives: list[Any], himm_path: Path) -> tuple[i
         for m, live in zip(maps, lives, strict=True)
     }
     assert len(stamps) == len(maps), "two maps of the same instant"
-    replica = GridReplica("r1")
+    replica, assembler = GridReplica("r1"), SnapshotAssembler("r1")
     compared = 0
     for sample in samples:
         if sample.topic == "grid_snapshot":
-            replica.on_snapshot(codec.decode(sample.payload, GridSnapshot))
+            whole = assembler.add(codec.decode(sample.payload, GridSnapshot), 0.0)
+            if whole is not None:
+                replica.on_snapshot(whole)
         else:
             replica.on_delta(codec.decode(sample.payload, GridDelta))
         if replica.needs_snapshot or replica.last_stamp_ns not in stamps:

@@ -12,10 +12,11 @@
   says so and the core counts it as ``versions_unchanged``).
 * :class:`ArchiveWorker` wires the core to a :class:`~himm_services.runtime.bus.Bus`: a wildcard
   subscriber on ``himm/*/grid/delta``, a liveliness subscriber on
-  ``himm/*/alive/mapper`` (with history), snapshot queries whose replies come back
-  through the same inbox, the archive's own liveliness token and status, and the
-  :class:`~himm_services.archive.pruning.Pruner`'s steps (retention). zenoh callbacks
-  only enqueue; the worker thread does the rest.
+  ``himm/*/alive/mapper`` (with history), snapshot queries (one helper thread each puts
+  a snapshot's chunks together, :func:`~himm_services.runtime.snapshot_fetch.fetch_snapshot`)
+  whose whole snapshots come back through the same inbox, the archive's own liveliness
+  token and status, and the :class:`~himm_services.archive.pruning.Pruner`'s steps
+  (retention). zenoh callbacks only enqueue; the worker thread does the rest.
 """
 
 from __future__ import annotations
@@ -31,11 +32,13 @@ import zenoh
 
 from himm.export.raster import MapRaster, raster_of
 from himm.mapping.replica import DeltaOutcome, GridReplica, ReplicaState
+from himm.mapping.snapshots import Snapshot
 from himm.wire import keys
-from himm.wire.messages import ALL_ROBOTS, GridDelta, GridSnapshot
+from himm.wire.messages import ALL_ROBOTS, GridDelta
 from himm_services.archive.pruning import Pruner
 from himm_services.archive.storage import MapConflict, MapDeleted, MapRepository, NewVersion, StorageError
 from himm_services.runtime.bus import Bus, Counters, Inbound, Inbox
+from himm_services.runtime.snapshot_fetch import fetch_snapshot
 
 log = logging.getLogger("himm.archive")
 
@@ -66,10 +69,11 @@ class LivelinessEvent:
 
 @dataclass(frozen=True)
 class SnapshotReply:
+    """A whole snapshot, put together from its chunks by a query's helper thread."""
+
     robot: str
     query: int
-    key: str
-    payload: bytes
+    snapshot: Snapshot
 
 
 @dataclass(frozen=True)
@@ -246,7 +250,7 @@ class ArchiveCore:
         counters: Counters,
         *,
         version_interval_s: float = 60.0,
-        snapshot_timeout_s: float = 2.0,
+        snapshot_timeout_s: float = 30.0,
         backoff_max_s: float = 10.0,
         idle_probe_s: float = 30.0,
         wall_ns: Callable[[], int] = time.time_ns,
@@ -310,7 +314,7 @@ class ArchiveCore:
             )
         return outcome
 
-    def on_snapshot(self, robot: str, query: int, snapshot: GridSnapshot, now: float) -> None:
+    def on_snapshot(self, robot: str, query: int, snapshot: Snapshot, now: float) -> None:
         if snapshot.robot_id != robot:
             self.counters.add("snapshot_wrong_robot")
             return
@@ -635,33 +639,25 @@ class ArchiveWorker:
                 return
             self.core.on_delta(delta, now)
         elif isinstance(item, SnapshotReply):
-            snapshot = self.bus.decode(Inbound("query_reply", item.key, item.payload, 0), GridSnapshot)
-            if snapshot is not None:
-                self.core.on_snapshot(item.robot, item.query, snapshot, now)
+            self.core.on_snapshot(item.robot, item.query, item.snapshot, now)
         elif isinstance(item, QueryDone):
             self.core.on_query_done(item.robot, item.query, now)
         elif isinstance(item, LivelinessEvent):
             self.core.on_liveliness(item.key, item.alive, now)
 
     def _query(self, robot: str, query: int) -> None:
+        """Fetch ``robot``'s snapshot on a helper thread (its chunks can take seconds); the
+        snapshot, then the query's end, come back through the inbox."""
         inbox = self.inbox
 
-        def on_reply(reply: zenoh.Reply) -> None:
-            if reply.ok is not None:
-                inbox.offer(SnapshotReply(robot, query, str(reply.ok.key_expr), reply.ok.payload.to_bytes()))
+        def fetch() -> None:
+            try:
+                snapshot = fetch_snapshot(self.bus, robot, timeout_s=self.core.snapshot_timeout_s)
+                if snapshot is not None:
+                    inbox.offer(SnapshotReply(robot, query, snapshot))
+            except Exception as exc:  # noqa: BLE001 - a failed query is an unanswered one
+                log.warning("snapshot query for %s failed: %s", robot, exc)
+            finally:
+                inbox.offer(QueryDone(robot, query))
 
-        def on_done() -> None:
-            inbox.offer(QueryDone(robot, query))
-
-        session = self.bus.session
-        try:
-            if session is None:
-                raise RuntimeError("the bus is closed")
-            session.get(
-                keys.grid_snapshot_key(robot),
-                zenoh.handlers.Callback(on_reply, on_done),
-                timeout=self.core.snapshot_timeout_s,
-            )
-        except Exception as exc:  # noqa: BLE001 - a failed query is an unanswered one
-            log.warning("snapshot query for %s failed: %s", robot, exc)
-            self.core.on_query_done(robot, query, time.monotonic())
+        threading.Thread(target=fetch, name=f"archive-snapshot-{robot}", daemon=True).start()

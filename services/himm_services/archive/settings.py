@@ -58,7 +58,9 @@ class ArchiveSettings(HimmSettings):
     max_region_cells: int = Field(
         1_000_000, ge=1, le=100_000_000, description="most cells in one /cells region"
     )
-    snapshot_timeout_s: float = Field(2.0, gt=0, le=60, description="timeout of a snapshot query [s]")
+    snapshot_timeout_s: float = Field(
+        30.0, gt=0, le=600, description="longest a snapshot query (all its chunks) may take [s]"
+    )
     snapshot_backoff_max_s: float = Field(
         10.0, gt=0, le=600, description="longest wait between unanswered snapshot queries [s]"
     )

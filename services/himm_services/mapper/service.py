@@ -5,7 +5,9 @@ arrives (in firing order, from the sensor pose the gateway measured at its firin
 instant). After each scan it publishes a :class:`GridDelta` numbered within this
 process's ``map_id`` (a restarted mapper starts a new map, so replicas resync); it
 answers snapshot queries on ``himm/{robot}/grid/snapshot`` and declares a liveliness
-token per robot.
+token per robot. A snapshot is answered as a sequence of replies, one
+:class:`GridSnapshot` chunk of at most 224 tiles (< 1 MiB) each, so a map of any size
+can be fetched.
 """
 
 from __future__ import annotations
@@ -18,7 +20,8 @@ from pydantic import Field
 
 from himm.mapping.certainty import HimmParams
 from himm.mapping.grid import HistogramGrid
-from himm.mapping.replica import delta_since, snapshot_of
+from himm.mapping.replica import delta_since
+from himm.mapping.snapshots import snapshot_chunks, snapshot_of
 from himm.wire import keys
 from himm.wire.messages import GridDelta, GridSnapshot, SonarScan
 from himm_services.runtime.bus import Bus, Flow, Inbound, Inbox, TypedPublisher, reply_many
@@ -50,6 +53,7 @@ class Mapper:
         self.settings = settings
         self.bus = bus
         self.map_id = uuid.uuid4().hex[:16]
+        self._snapshot_ids = 0
         params = HimmParams(cell_size=settings.cell_size_m, gro=settings.gro)
         self.maps: dict[str, RobotMap] = {}
         for robot in settings.robots:
@@ -76,18 +80,23 @@ class Mapper:
         )
         state.publisher.put(delta)
 
-    def snapshot(self, robot: str) -> GridSnapshot:
+    def snapshot(self, robot: str) -> list[GridSnapshot]:
+        """The chunks of ``robot``'s snapshot now, under a fresh snapshot id."""
         state = self.maps[robot]
-        return snapshot_of(state.grid, robot, self.map_id, state.seq, state.last_stamp_ns)
+        self._snapshot_ids += 1
+        snapshot = snapshot_of(state.grid, robot, self.map_id, state.seq, state.last_stamp_ns)
+        return snapshot_chunks(snapshot, self._snapshot_ids)
 
     def on_query(self, query: zenoh.Query) -> None:
         asked = zenoh.KeyExpr(str(query.key_expr))
-        answers = [
-            (keys.grid_snapshot_key(r), self.snapshot(r))
-            for r in self.maps
-            if asked.intersects(zenoh.KeyExpr(keys.grid_snapshot_key(r)))
-        ]
-        self.bus.counters.add("snapshots_served", len(answers))
+        answers: list[tuple[str, GridSnapshot]] = []
+        for robot in self.maps:
+            key = keys.grid_snapshot_key(robot)
+            if asked.intersects(zenoh.KeyExpr(key)):
+                chunks = self.snapshot(robot)
+                self.bus.counters.add("snapshots_served")
+                self.bus.counters.add("snapshot_chunks_served", len(chunks))
+                answers.extend((key, chunk) for chunk in chunks)
         reply_many(query, answers)
 
 

@@ -23,6 +23,7 @@ import numpy as np
 from pydantic import Field, field_validator
 
 from himm.mapping.replica import DeltaOutcome, GridReplica
+from himm.mapping.snapshots import Snapshot
 from himm.planning.navigator import Navigator, NavigatorParams
 from himm.planning.protocol import Command, Readings, RobotLimits
 from himm.planning.registry import check_name, create_planner
@@ -32,7 +33,6 @@ from himm.wire.messages import (
     DriveCommand,
     Goal,
     GridDelta,
-    GridSnapshot,
     Odometry,
     PolarHistogram,
     SonarScan,
@@ -40,6 +40,7 @@ from himm.wire.messages import (
 from himm_services.runtime.bus import Bus, Flow, Inbound, Inbox, TypedPublisher
 from himm_services.runtime.process import Runtime, run_service
 from himm_services.runtime.settings import HimmSettings
+from himm_services.runtime.snapshot_fetch import fetch_snapshot
 
 
 class PlannerSettings(HimmSettings):
@@ -78,6 +79,7 @@ class RobotPlan:
     odom_at: float = -math.inf  # monotonic arrival of the newest odometry
     delta_at: float = -math.inf  # monotonic arrival of the newest applied delta
     snapshot_asked_at: float = -math.inf
+    snapshot_fetching: bool = False  # a fetch thread is under way (a large map takes seconds)
     seq: int = 0
     stale: bool = True
 
@@ -87,6 +89,7 @@ class Planner:
         self.settings = settings
         self.bus = bus
         self.inbox = inbox
+        self.snapshots: Inbox[Snapshot] = Inbox(maxlen=8)  # whole, from the fetch threads
         limits = RobotLimits(v_max=settings.v_max_mps)
         params = NavigatorParams(robot_radius=limits.radius, global_path=settings.global_path)
         self.robots: dict[str, RobotPlan] = {}
@@ -137,11 +140,16 @@ class Planner:
             scan = self.bus.decode(inbound, SonarScan)
             if scan is not None and (plan := self._plan_for(scan.robot_id, inbound)) is not None:
                 plan.readings = Readings(scan.x_m, scan.y_m, scan.theta_rad, scan.range_m)
-        elif inbound.topic == "grid_snapshot":
-            snap = self.bus.decode(inbound, GridSnapshot)
-            if snap is not None and snap.robot_id in self.robots:
-                self.robots[snap.robot_id].replica.on_snapshot(snap)
-                self.bus.counters.add("resyncs")
+
+    def on_snapshot(self, snapshot: Snapshot) -> None:
+        """Resync a replica from a whole snapshot (a late one must not take a synced map back)."""
+        plan = self.robots.get(snapshot.robot_id)
+        if plan is None:
+            return
+        replica = plan.replica
+        if replica.needs_snapshot or snapshot.map_id != replica.map_id:
+            replica.on_snapshot(snapshot)
+            self.bus.counters.add("resyncs")
 
     def _too_far(self, plan: RobotPlan, goal: tuple[float, float]) -> bool:
         """A goal farther than ``max_goal_distance_m`` [m] from the robot: not a place it
@@ -229,6 +237,8 @@ class Planner:
 
     def watch(self) -> None:
         """Periodic duties: zero speed on stale inputs; snapshot queries for stale replicas."""
+        while (snapshot := self.snapshots.take(timeout=0)) is not None:
+            self.on_snapshot(snapshot)
         now = time.monotonic()
         for plan in self.robots.values():
             stale = (
@@ -237,29 +247,26 @@ class Planner:
             )
             if stale and plan.pose is not None and now - plan.delta_at > self.settings.stale_after_s / 3:
                 self.publish(plan, time.time_ns(), 0.0, plan.heading, "stale")
-            if plan.replica.needs_snapshot and now - plan.snapshot_asked_at > self.settings.snapshot_retry_s:
+            if (
+                plan.replica.needs_snapshot
+                and not plan.snapshot_fetching
+                and now - plan.snapshot_asked_at > self.settings.snapshot_retry_s
+            ):
                 plan.snapshot_asked_at = now
+                plan.snapshot_fetching = True
                 self.bus.counters.add("snapshot_queries")
-                threading.Thread(target=self._fetch_snapshot, args=(plan.robot,), daemon=True).start()
+                threading.Thread(target=self._fetch_snapshot, args=(plan,), daemon=True).start()
 
-    def _fetch_snapshot(self, robot: str) -> None:
+    def _fetch_snapshot(self, plan: RobotPlan) -> None:
         # On a helper thread: a get blocks up to its timeout, the service thread must not.
-        session = self.bus.session
-        if session is None:
-            return
         try:
-            for reply in session.get(keys.grid_snapshot_key(robot), timeout=1.0):
-                if reply.ok is not None:
-                    self.inbox.offer(
-                        Inbound(
-                            "grid_snapshot",
-                            str(reply.ok.key_expr),
-                            reply.ok.payload.to_bytes(),
-                            time.monotonic_ns(),
-                        )
-                    )
+            snapshot = fetch_snapshot(self.bus, plan.robot)
+            if snapshot is not None:
+                self.snapshots.offer(snapshot)
         except Exception:  # noqa: BLE001 - the session may be closing; the next watch retries
             self.bus.counters.add("snapshot_query_errors")
+        finally:
+            plan.snapshot_fetching = False
 
 
 def serve(settings: PlannerSettings, runtime: Runtime) -> None:

@@ -36,6 +36,7 @@ from cyclonedds.qos import Qos
 
 from himm.export.raster import raster_of
 from himm.mapping.certainty import R_MAX
+from himm.mapping.snapshots import SnapshotAssembler
 from himm.sensing.ring import SonarRing
 from himm.wire import codec, keys
 from himm.wire.messages import GridDelta, GridSnapshot, Odometry, SonarScan
@@ -85,6 +86,7 @@ class Ros2Recording:
     ) -> None:
         self.writer = writer
         self.follower = follower
+        self.assemblers: dict[str, SnapshotAssembler] = {}  # the recorder's snapshot chunks
         self.types = RosTypes(writer.distro)
         self.frame_prefix = frame_prefix
         self.map_period_s = 1.0 / map_hz
@@ -147,11 +149,16 @@ class Ros2Recording:
             self.follower.on_delta(message)
         else:
             assert isinstance(message, GridSnapshot)
-            # The recorder's own snapshot; the follower may have synced the replica first,
-            # and an older snapshot must not take it back.
+            # A chunk of the recorder's own snapshot; the follower may have synced the
+            # replica first, and an older snapshot must not take it back.
+            assembler = self.assemblers.setdefault(robot, SnapshotAssembler(robot))
+            rejected = assembler.counters.chunks_rejected
+            snapshot = assembler.add(message, time.monotonic())
+            if assembler.counters.chunks_rejected > rejected:
+                self.skipped["snapshot_chunk_rejected"] += 1
             replica = self.follower.replica(robot)
-            if replica.needs_snapshot:
-                replica.on_snapshot(message)
+            if snapshot is not None and replica.needs_snapshot:
+                replica.on_snapshot(snapshot)
 
     def tick(self, log_time_ns: int, now_s: float | None = None, final: bool = False) -> None:
         """Write each robot's maps if they changed and ``1 / map_hz`` has passed (or ``final``)."""

@@ -51,12 +51,17 @@ _QOS = {
 }
 
 
-#: Largest payload a subscriber hands on [bytes]: a grid snapshot or delta of
-#: ``GridDelta.MAX_ITEMS`` cells is ~10 MB; anything bigger is dropped unread, counted.
+#: Largest payload a subscriber or a query hands on [bytes]: a grid delta of
+#: ``GridDelta.MAX_ITEMS`` cells is ~9 MB, a snapshot chunk < 1 MiB; anything bigger is
+#: dropped unread, counted.
 MAX_PAYLOAD_BYTES = 16 * 1024 * 1024
 #: Bytes an inbox holds at most (besides its count): a flood of large messages cannot
 #: take the memory a flood of many small ones cannot.
 MAX_INBOX_BYTES = 64 * 1024 * 1024
+
+
+#: Query replies are not consolidated: a snapshot's chunks share one key.
+NO_CONSOLIDATION = zenoh.ConsolidationMode.NONE
 
 
 def _size(item: object) -> int:
@@ -385,10 +390,16 @@ class Bus:
         return sorted(str(r.ok.key_expr) for r in replies if r.ok is not None)
 
     def get(self, selector: str, cls: type[M], timeout: float = 1.0) -> Iterator[M]:
-        """Query ``selector`` and yield the valid replies (invalid ones are counted)."""
-        for reply in self._session().get(selector, timeout=timeout):
+        """Query ``selector`` and yield the valid replies (invalid ones are counted).
+
+        Every reply is handed on as it arrives (no consolidation): a snapshot is many
+        replies on one key, which zenoh's default would reduce to the last one."""
+        for reply in self._session().get(selector, timeout=timeout, consolidation=NO_CONSOLIDATION):
             if reply.ok is None:
                 self.counters.add("query_errors")
+                continue
+            if len(reply.ok.payload) > MAX_PAYLOAD_BYTES:
+                self.counters.add("oversized_query_reply")
                 continue
             message = self.decode(
                 Inbound("query_reply", str(reply.ok.key_expr), reply.ok.payload.to_bytes(), 0), cls

@@ -3,8 +3,9 @@ bridge, the ROS 2 bridge).
 
 Deltas are applied on the caller's thread as they are handed in; when a replica needs a
 snapshot (at start, after a gap, on a new map id) it is fetched from the mapper's
-queryable on a helper thread (a zenoh get blocks up to its timeout) and applied at the
-next :meth:`GridFollower.poll`.
+queryable and put together from its chunks on a helper thread (a zenoh get blocks up to
+its timeout) and applied whole at the next :meth:`GridFollower.poll`; the deltas that
+arrive meanwhile wait in the replica's buffer.
 """
 
 from __future__ import annotations
@@ -13,9 +14,10 @@ import threading
 import time
 
 from himm.mapping.replica import DeltaOutcome, GridReplica
-from himm.wire import keys
-from himm.wire.messages import GridDelta, GridSnapshot
+from himm.mapping.snapshots import Snapshot
+from himm.wire.messages import GridDelta
 from himm_services.runtime.bus import Bus, Inbox
+from himm_services.runtime.snapshot_fetch import fetch_snapshot
 
 
 class GridFollower:
@@ -31,7 +33,8 @@ class GridFollower:
         self.retry_s = retry_s
         self.replicas: dict[str, GridReplica] = {}
         self._asked: dict[str, float] = {}
-        self._snapshots: Inbox[GridSnapshot] = Inbox(maxlen=64)
+        self._snapshots: Inbox[Snapshot] = Inbox(maxlen=8)
+        self._fetching: set[str] = set()
 
     def replica(self, robot: str) -> GridReplica:
         if robot not in self.replicas:
@@ -52,14 +55,22 @@ class GridFollower:
                 resynced.append(snapshot.robot_id)
         now = time.monotonic()
         for robot, replica in self.replicas.items():
-            if replica.needs_snapshot and now - self._asked.get(robot, -1e9) > self.retry_s:
+            if (
+                replica.needs_snapshot
+                and robot not in self._fetching  # a large map takes a while: one fetch at a time
+                and now - self._asked.get(robot, -1e9) > self.retry_s
+            ):
                 self._asked[robot] = now
+                self._fetching.add(robot)
                 threading.Thread(target=self._fetch, args=(robot,), daemon=True).start()
         return resynced
 
     def _fetch(self, robot: str) -> None:
         try:
-            for snapshot in self.bus.get(keys.grid_snapshot_key(robot), GridSnapshot, timeout=1.0):
+            snapshot = fetch_snapshot(self.bus, robot)
+            if snapshot is not None:
                 self._snapshots.offer(snapshot)
         except Exception:  # noqa: BLE001 - no mapper yet, or the session is closing: retried
             self.bus.counters.add("snapshot_query_errors")
+        finally:
+            self._fetching.discard(robot)

@@ -40,7 +40,8 @@ from mcap.writer import CompressionType, Writer
 
 from himm.wire import codec, keys
 from himm.wire.jsonschema import schema_bytes
-from himm_services.runtime.bus import Bus, Flow, Inbound, Inbox
+from himm_services.runtime.bus import MAX_INBOX_BYTES, NO_CONSOLIDATION, Bus, Flow, Inbound, Inbox
+from himm_services.runtime.snapshot_fetch import SNAPSHOT_TIMEOUT_S
 
 MESSAGE_ENCODING = "msgpack"
 SCHEMA_ENCODING = "jsonschema"
@@ -64,8 +65,9 @@ TOPIC_FLOWS = {
     "status": Flow.STATUS,
 }
 RECORDED_TOPICS = tuple(TOPIC_FLOWS)
-#: Besides the topics, a recording holds each mapper's snapshot at its start, so that
-#: snapshot + the recorded deltas give the map at any instant of the recording.
+#: Besides the topics, a recording holds each mapper's snapshot at its start (its
+#: chunks, one sample each: himm.grid_snapshot version 2), so that snapshot + the
+#: recorded deltas give the map at any instant of the recording.
 SNAPSHOT_TOPIC = "grid_snapshot"
 READABLE_TOPICS = (*RECORDED_TOPICS, SNAPSHOT_TOPIC)
 #: What replay publishes unless told otherwise: the sensor data a mapper rebuilds the
@@ -291,13 +293,21 @@ def record(
 
 
 def _ask_snapshots(bus: Bus, robot: str, inbox: Inbox[Inbound]) -> None:
-    """Hand the mappers' snapshots (raw, as answered) to the recording's inbox."""
+    """Hand the mappers' snapshot chunks (raw, as answered) to the recording's inbox.
+
+    A large map's snapshot is ~100 chunks of up to 1 MiB: the query waits while the
+    inbox holds half its byte budget, so the writer keeps up instead of the inbox
+    dropping chunks (zenoh holds the rest of the replies meanwhile).
+    """
     session = bus.session
     if session is None:
         return
     try:
-        for reply in session.get(keys.grid_snapshot_key(robot), timeout=2.0):
+        key = keys.grid_snapshot_key(robot)
+        for reply in session.get(key, timeout=SNAPSHOT_TIMEOUT_S, consolidation=NO_CONSOLIDATION):
             if reply.ok is not None:
+                while inbox.bytes > MAX_INBOX_BYTES // 2 and not inbox.closed:
+                    time.sleep(0.01)
                 inbox.offer(
                     Inbound(
                         SNAPSHOT_TOPIC,

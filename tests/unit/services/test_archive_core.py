@@ -12,7 +12,8 @@ import pytest
 from himm.export.raster import raster_of
 from himm.mapping.grid import HistogramGrid
 from himm.mapping.replica import delta_since, snapshot_of
-from himm.wire.messages import GridDelta, GridSnapshot
+from himm.mapping.snapshots import Snapshot
+from himm.wire.messages import GridDelta
 from himm_services.archive.replicas import ArchiveCore, ReplicaRegistry
 from himm_services.archive.storage import SQLiteRepository
 from himm_services.runtime.bus import Counters
@@ -39,7 +40,7 @@ class Mapper:
         delta, self.point = delta_since(self.grid, self.point, self.robot, self.map_id, self.seq, self.seq)
         return delta
 
-    def snapshot(self) -> GridSnapshot:
+    def snapshot(self) -> Snapshot:
         return snapshot_of(self.grid, self.robot, self.map_id, self.seq, self.seq)
 
 

@@ -18,8 +18,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from himm.wire import codec, keys
-from himm.wire.messages import Goal, GridDelta, GridSnapshot
+from himm.wire.messages import SNAPSHOT_TILE, Goal, GridDelta, GridSnapshot
 from himm_services.runtime.bus import Bus
 from himm_services.tools.chaos.network import RobotNetwork
 from himm_services.tools.stack import StackConfig
@@ -138,11 +140,13 @@ def forged_deltas(target: Target) -> dict[str, Any]:
     """Well-formed grid deltas no mapper made: far ahead, at the end of the seq space,
     and from another map; the replicas must drop them and keep in sync."""
     with target.bus("mapper") as bus:
+        # The first chunk says the map and seq to forge against; its first tile a cell.
         snap = next(bus.get(keys.grid_snapshot_key(target.robot), GridSnapshot, timeout=5.0), None)
         if snap is None:
             return {"forged": 0, "reason": "no snapshot to forge from"}
         publisher = bus._session().declare_publisher(keys.grid_delta_key(target.robot))
-        cells, values = snap.cells[:1], snap.values[:1]
+        cells = (snap.tiles[:1].astype(np.int64) * SNAPSHOT_TILE).astype(np.int32)
+        values = np.zeros(len(cells), dtype=np.uint8)
         forged = [
             GridDelta(target.robot, snap.map_id, snap.seq + 1000, 0, "map", 0.1, cells, values),
             GridDelta(target.robot, snap.map_id, 2**64 - 1, 0, "map", 0.1, cells, values),
