@@ -18,8 +18,8 @@ def test_a_fresh_replica_replicates_a_map_beyond_the_old_snapshot_bound() -> Non
     source = synthetic_grid(WIDTH_M, HEIGHT_M)
     expected = snapshot_of(source, ROBOT, "bench", 1, 0)
     assert expected.cells == 5000 * 4500 > 16_777_216
-    with served_map(WIDTH_M, HEIGHT_M) as config:  # the router and the serving process
-        replica, _ = replicate(config)
+    with served_map(WIDTH_M, HEIGHT_M) as served:  # the router and the serving process
+        replica, _ = replicate(served)
     assert replica.grid is not None and not replica.needs_snapshot
     assert (replica.map_id, replica.seq) == ("bench", 1)
     assert same_tiles(snapshot_of(replica.grid, ROBOT, "bench", 1, 0), expected)

@@ -33,6 +33,7 @@ import tempfile
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -55,6 +56,7 @@ FLOOR_REPLICATE_S = 10.0
 CELL_SIZE_M = 0.1
 ROBOT = "r1"
 _SEED = 17
+_MODULE = "himm_services.tools.bench.snapshots"  # the serving process runs this module
 
 
 def synthetic_grid(width_m: float, height_m: float, seed: int = _SEED) -> HistogramGrid:
@@ -95,10 +97,18 @@ def serve(settings: dict[str, Any], width_m: float, height_m: float) -> None:
                 mapper.on_query(query)
 
 
+@dataclass(frozen=True)
+class ServedMap:
+    """A router and a serving process: the stack's config (clients join with
+    ``config.client_settings()``) and the serving process."""
+
+    config: StackConfig
+    server: subprocess.Popen[bytes]
+
+
 @contextmanager
-def served_map(width_m: float, height_m: float) -> Iterator[StackConfig]:
-    """A secured router on loopback and a serving process holding the synthetic map;
-    yields the stack's config (its clients join with ``config.client_settings()``)."""
+def served_map(width_m: float, height_m: float) -> Iterator[ServedMap]:
+    """A secured router on loopback and a serving process holding the synthetic map."""
     with tempfile.TemporaryDirectory(prefix="himm-bench-snapshots-") as data_dir:
         config = StackConfig(
             zenoh_endpoint=f"tcp/127.0.0.1:{free_port()}", data_dir=data_dir, api_token="bench"
@@ -106,10 +116,10 @@ def served_map(width_m: float, height_m: float) -> Iterator[StackConfig]:
         supervisor = Supervisor(config, services=("router",), restart=False)
         supervisor.start()
         settings = json.dumps(config.client_settings("mapper").model_dump(mode="json"))
-        command = [sys.executable, "-m", __name__, "--serve", settings, str(width_m), str(height_m)]
+        command = [sys.executable, "-m", _MODULE, "--serve", settings, str(width_m), str(height_m)]
         server = subprocess.Popen(command, stdin=subprocess.DEVNULL)
         try:
-            yield config
+            yield ServedMap(config, server)
         finally:
             server.terminate()
             try:
@@ -120,15 +130,15 @@ def served_map(width_m: float, height_m: float) -> Iterator[StackConfig]:
             supervisor.stop()
 
 
-def replicate(config: StackConfig) -> tuple[GridReplica, float]:
+def replicate(served: ServedMap) -> tuple[GridReplica, float]:
     """A fresh replica of the served map over the bus, and how long it took [s] (from
     its query to its grid swapped in; the session is opened before the clock starts)."""
-    with Bus(config.client_settings("monitor"), "monitor") as bus:
+    with Bus(served.config.client_settings("monitor"), "monitor") as bus:
         replica = GridReplica(ROBOT)
         deadline = time.monotonic() + 300  # the server builds its map first (seconds)
         while not bus.alive(keys.alive_key(ROBOT, "mapper"), timeout=1.0):  # the server is ready
-            if time.monotonic() > deadline:
-                raise RuntimeError("the serving process never joined the bus")
+            if served.server.poll() is not None or time.monotonic() > deadline:
+                raise RuntimeError(f"the serving process never joined the bus ({served.server.returncode})")
         started = time.perf_counter()
         snapshot = fetch_snapshot(bus, ROBOT)
         if snapshot is None:
@@ -148,8 +158,8 @@ def measure_snapshot(extent_m: float) -> dict[str, float]:
     """Figures of a fully known ``extent_m`` x ``extent_m`` map (see the module docstring)."""
     grid = synthetic_grid(extent_m, extent_m)
     source, encoded, snapshot_s = _chunk_sequence(grid)
-    with served_map(extent_m, extent_m) as config:
-        replica, replicate_s = replicate(config)
+    with served_map(extent_m, extent_m) as served:
+        replica, replicate_s = replicate(served)
     assert replica.grid is not None
     copy = snapshot_of(replica.grid, ROBOT, "bench", 1, 0)
     if not same_tiles(copy, source):
@@ -165,6 +175,9 @@ def measure_snapshot(extent_m: float) -> dict[str, float]:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("extents", nargs="*", type=float, default=[10.0, 100.0, 1000.0], help="map sides [m]")
+    parser.add_argument(
+        "--json", action="store_true", help="print JSON (always; for symmetry with himm bench)"
+    )
     parser.add_argument("--serve", metavar="SETTINGS_JSON", help=argparse.SUPPRESS)  # the serving process
     args = parser.parse_args(argv)
     if args.serve is not None:
