@@ -47,7 +47,7 @@ from himm.wire.messages import (
 
 M = TypeVar("M", bound=Message)
 
-DEFAULT_DIRECTORY = Path(__file__).resolve().parents[2] / "proto" / "golden"
+DEFAULT_DIRECTORY = Path(__file__).resolve().parents[3] / "proto" / "golden"  # <repo>/proto/golden
 INVALID_SUBDIR = "invalid"
 
 # ---------------------------------------------------------------- JSON form

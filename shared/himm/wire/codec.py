@@ -67,10 +67,11 @@ def _item_bytes(wf: WireField) -> int:
     return np.dtype(wf.rule.dtype).itemsize * wf.rule.columns
 
 
-#: Largest legal encoded message of any schema (a full grid snapshot, ~144 MiB).
+#: Largest legal encoded message of any schema (a full grid delta, ~9 MiB; a snapshot
+#: travels as chunks of under 1 MiB each).
 MAX_MESSAGE_BYTES = max(max_message_bytes(cls) for cls in MESSAGE_TYPES)
 
-#: Longest legal bin (the cells of a full grid snapshot, 128 MiB).
+#: Longest legal bin (the cells of a full grid delta, 8 MiB).
 MAX_BIN_BYTES = max(
     cls.MAX_ITEMS * _item_bytes(wf)
     for cls in MESSAGE_TYPES
@@ -129,7 +130,7 @@ def encode(msg: Message) -> bytes:
         value = getattr(checked, wf.name)
         if wf.rule.kind == "array":
             # A byte view, not .tobytes(): msgpack packs any buffer as bin, and a
-            # snapshot's cells are 128 MiB we need not copy twice.
+            # delta's cells (up to 8 MiB) need not be copied twice.
             wire = value.astype(wf.rule.dtype, copy=False).reshape(-1)
             obj[wf.name] = memoryview(wire.view(np.uint8))
         elif wf.rule.kind == "counters":

@@ -70,7 +70,8 @@ class Topic(NamedTuple):
 
 
 #: Topic name -> (key template, message class). The grid snapshot is a queryable:
-#: a get on its key is answered with a GridSnapshot.
+#: a get on its key is answered with the GridSnapshot chunks of one snapshot, one
+#: reply each.
 TOPICS: Mapping[str, Topic] = MappingProxyType(
     {
         "sonar_scan": Topic(f"{PREFIX}/{{robot}}/sonar/scan", SonarScan),
@@ -136,7 +137,7 @@ def grid_delta_key(robot: str) -> str:
 
 
 def grid_snapshot_key(robot: str) -> str:
-    """``himm/{robot}/grid/snapshot``: the queryable answering with a GridSnapshot."""
+    """``himm/{robot}/grid/snapshot``: the queryable answering with GridSnapshot chunks."""
     return _key("grid_snapshot", robot)
 
 
