@@ -12,8 +12,8 @@
   says so and the core counts it as ``versions_unchanged``).
 * :class:`ArchiveWorker` wires the core to a :class:`~himm_services.runtime.bus.Bus`: a wildcard
   subscriber on ``himm/*/grid/delta``, a liveliness subscriber on
-  ``himm/*/alive/mapper`` (with history), snapshot queries (one helper thread each puts
-  a snapshot's chunks together, :func:`~himm_services.runtime.snapshot_fetch.fetch_snapshot`)
+  ``himm/*/alive/mapper`` (with history), snapshot queries (a thread of their own puts
+  each snapshot's chunks together, :func:`~himm_services.runtime.snapshot_fetch.fetch_snapshot`)
   whose whole snapshots come back through the same inbox, the archive's own liveliness
   token and status, and the :class:`~himm_services.archive.pruning.Pruner`'s steps
   (retention). zenoh callbacks only enqueue; the worker thread does the rest.
@@ -554,6 +554,10 @@ class ArchiveWorker:
         self.inbox: Inbox[Any] = Inbox(inbox_size)
         self.status_period_s = status_period_s
         self._thread: threading.Thread | None = None
+        # One long-lived thread fetches the snapshots (robot, query id), in turn: a
+        # thread per query would churn threads (and their allocator arenas).
+        self._fetches: Inbox[tuple[str, int]] = Inbox(maxlen=1024)
+        self._fetcher: threading.Thread | None = None
         self._stop = threading.Event()
         self._liveliness: Any = None
         self._publish_status: Any = None
@@ -576,11 +580,14 @@ class ArchiveWorker:
         self._publish_status("starting", "archive starting")
         self._thread = threading.Thread(target=self._run, name="archive-worker", daemon=True)
         self._thread.start()
+        self._fetcher = threading.Thread(target=self._fetch_loop, name="archive-snapshots", daemon=True)
+        self._fetcher.start()
 
     def stop(self) -> None:
         """Stop the thread, then write a final version of every changed map."""
         self._stop.set()
         self.inbox.close()
+        self._fetches.close()
         if self._thread is not None:
             self._thread.join(timeout=30.0)
         if self._liveliness is not None:
@@ -646,18 +653,21 @@ class ArchiveWorker:
             self.core.on_liveliness(item.key, item.alive, now)
 
     def _query(self, robot: str, query: int) -> None:
-        """Fetch ``robot``'s snapshot on a helper thread (its chunks can take seconds); the
-        snapshot, then the query's end, come back through the inbox."""
-        inbox = self.inbox
+        """Have ``robot``'s snapshot fetched (its chunks can take seconds); the snapshot,
+        then the query's end, come back through the inbox."""
+        self._fetches.offer((robot, query))
 
-        def fetch() -> None:
+    def _fetch_loop(self) -> None:
+        while not self._stop.is_set():
+            item = self._fetches.take(timeout=0.5)
+            if item is None:
+                continue
+            robot, query = item
             try:
                 snapshot = fetch_snapshot(self.bus, robot, timeout_s=self.core.snapshot_timeout_s)
                 if snapshot is not None:
-                    inbox.offer(SnapshotReply(robot, query, snapshot))
+                    self.inbox.offer(SnapshotReply(robot, query, snapshot))
             except Exception as exc:  # noqa: BLE001 - a failed query is an unanswered one
                 log.warning("snapshot query for %s failed: %s", robot, exc)
             finally:
-                inbox.offer(QueryDone(robot, query))
-
-        threading.Thread(target=fetch, name=f"archive-snapshot-{robot}", daemon=True).start()
+                self.inbox.offer(QueryDone(robot, query))
