@@ -12,10 +12,11 @@
   says so and the core counts it as ``versions_unchanged``).
 * :class:`ArchiveWorker` wires the core to a :class:`~himm_services.runtime.bus.Bus`: a wildcard
   subscriber on ``himm/*/grid/delta``, a liveliness subscriber on
-  ``himm/*/alive/mapper`` (with history), snapshot queries whose replies come back
-  through the same inbox, the archive's own liveliness token and status, and the
-  :class:`~himm_services.archive.pruning.Pruner`'s steps (retention). zenoh callbacks
-  only enqueue; the worker thread does the rest.
+  ``himm/*/alive/mapper`` (with history), snapshot queries (a thread of their own puts
+  each snapshot's chunks together, :func:`~himm_services.runtime.snapshot_fetch.fetch_snapshot`)
+  whose whole snapshots come back through the same inbox, the archive's own liveliness
+  token and status, and the :class:`~himm_services.archive.pruning.Pruner`'s steps
+  (retention). zenoh callbacks only enqueue; the worker thread does the rest.
 """
 
 from __future__ import annotations
@@ -33,8 +34,9 @@ import zenoh
 from himm.export.raster import MapRaster, raster_of
 from himm.mapping.grid import CellBounds, HistogramGrid
 from himm.mapping.replica import DeltaOutcome, GridReplica, ReplicaState
+from himm.mapping.snapshots import Snapshot
 from himm.wire import keys
-from himm.wire.messages import ALL_ROBOTS, GridDelta, GridSnapshot
+from himm.wire.messages import ALL_ROBOTS, GridDelta
 from himm_services.archive.pruning import Pruner
 from himm_services.archive.storage import (
     MapConflict,
@@ -47,6 +49,7 @@ from himm_services.archive.storage import (
     VersionTiles,
 )
 from himm_services.runtime.bus import Bus, Counters, Inbound, Inbox
+from himm_services.runtime.snapshot_fetch import fetch_snapshot
 
 log = logging.getLogger("himm.archive")
 
@@ -77,10 +80,11 @@ class LivelinessEvent:
 
 @dataclass(frozen=True)
 class SnapshotReply:
+    """A whole snapshot, put together from its chunks by a query's helper thread."""
+
     robot: str
     query: int
-    key: str
-    payload: bytes
+    snapshot: Snapshot
 
 
 @dataclass(frozen=True)
@@ -295,7 +299,7 @@ class ArchiveCore:
         counters: Counters,
         *,
         version_interval_s: float = 60.0,
-        snapshot_timeout_s: float = 2.0,
+        snapshot_timeout_s: float = 30.0,
         backoff_max_s: float = 10.0,
         idle_probe_s: float = 30.0,
         wall_ns: Callable[[], int] = time.time_ns,
@@ -359,7 +363,7 @@ class ArchiveCore:
             )
         return outcome
 
-    def on_snapshot(self, robot: str, query: int, snapshot: GridSnapshot, now: float) -> None:
+    def on_snapshot(self, robot: str, query: int, snapshot: Snapshot, now: float) -> None:
         if snapshot.robot_id != robot:
             self.counters.add("snapshot_wrong_robot")
             return
@@ -654,6 +658,10 @@ class ArchiveWorker:
         self.inbox: Inbox[Any] = Inbox(inbox_size)
         self.status_period_s = status_period_s
         self._thread: threading.Thread | None = None
+        # One long-lived thread fetches the snapshots (robot, query id), in turn: a
+        # thread per query would churn threads (and their allocator arenas).
+        self._fetches: Inbox[tuple[str, int]] = Inbox(maxlen=1024)
+        self._fetcher: threading.Thread | None = None
         self._stop = threading.Event()
         self._liveliness: Any = None
         self._publish_status: Any = None
@@ -676,11 +684,14 @@ class ArchiveWorker:
         self._publish_status("starting", "archive starting")
         self._thread = threading.Thread(target=self._run, name="archive-worker", daemon=True)
         self._thread.start()
+        self._fetcher = threading.Thread(target=self._fetch_loop, name="archive-snapshots", daemon=True)
+        self._fetcher.start()
 
     def stop(self) -> None:
         """Stop the thread, then write a final version of every changed map."""
         self._stop.set()
         self.inbox.close()
+        self._fetches.close()
         if self._thread is not None:
             self._thread.join(timeout=30.0)
         if self._liveliness is not None:
@@ -739,33 +750,28 @@ class ArchiveWorker:
                 return
             self.core.on_delta(delta, now)
         elif isinstance(item, SnapshotReply):
-            snapshot = self.bus.decode(Inbound("query_reply", item.key, item.payload, 0), GridSnapshot)
-            if snapshot is not None:
-                self.core.on_snapshot(item.robot, item.query, snapshot, now)
+            self.core.on_snapshot(item.robot, item.query, item.snapshot, now)
         elif isinstance(item, QueryDone):
             self.core.on_query_done(item.robot, item.query, now)
         elif isinstance(item, LivelinessEvent):
             self.core.on_liveliness(item.key, item.alive, now)
 
     def _query(self, robot: str, query: int) -> None:
-        inbox = self.inbox
+        """Have ``robot``'s snapshot fetched (its chunks can take seconds); the snapshot,
+        then the query's end, come back through the inbox."""
+        self._fetches.offer((robot, query))
 
-        def on_reply(reply: zenoh.Reply) -> None:
-            if reply.ok is not None:
-                inbox.offer(SnapshotReply(robot, query, str(reply.ok.key_expr), reply.ok.payload.to_bytes()))
-
-        def on_done() -> None:
-            inbox.offer(QueryDone(robot, query))
-
-        session = self.bus.session
-        try:
-            if session is None:
-                raise RuntimeError("the bus is closed")
-            session.get(
-                keys.grid_snapshot_key(robot),
-                zenoh.handlers.Callback(on_reply, on_done),
-                timeout=self.core.snapshot_timeout_s,
-            )
-        except Exception as exc:  # noqa: BLE001 - a failed query is an unanswered one
-            log.warning("snapshot query for %s failed: %s", robot, exc)
-            self.core.on_query_done(robot, query, time.monotonic())
+    def _fetch_loop(self) -> None:
+        while not self._stop.is_set():
+            item = self._fetches.take(timeout=0.5)
+            if item is None:
+                continue
+            robot, query = item
+            try:
+                snapshot = fetch_snapshot(self.bus, robot, timeout_s=self.core.snapshot_timeout_s)
+                if snapshot is not None:
+                    self.inbox.offer(SnapshotReply(robot, query, snapshot))
+            except Exception as exc:  # noqa: BLE001 - a failed query is an unanswered one
+                log.warning("snapshot query for %s failed: %s", robot, exc)
+            finally:
+                self.inbox.offer(QueryDone(robot, query))

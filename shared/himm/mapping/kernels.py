@@ -176,6 +176,13 @@ def _mark_tile(index, slot, epoch):
         index[I_JLEN] += 1
 
 
+@njit(cache=True)
+def mark_tiles(index, slots, epoch):
+    """:func:`_mark_tile` for each of ``slots`` (the caller made room in the journal)."""
+    for k in range(slots.shape[0]):
+        _mark_tile(index, slots[k], epoch)
+
+
 @njit(cache=True, inline="always")
 def _set_state(index, cells, stamps, slot, ly, lx, state):
     if cells[slot, ly, lx] != state:
