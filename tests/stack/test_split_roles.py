@@ -23,8 +23,8 @@ from stack_support import Probe
 from himm.mapping.replica import GridReplica
 from himm.sensing.poses import Pose
 from himm.simulation.course_files import load_course
-from himm.wire import keys
-from himm.wire.messages import GridSnapshot, SimTruth
+from himm.wire.messages import SimTruth
+from himm_services.runtime.snapshot_fetch import fetch_snapshot
 from himm_services.tools.chaos.network import unavailable
 from himm_services.tools.split_stack import RobotHost, SplitStack
 
@@ -152,11 +152,12 @@ def moving_since(probe: Probe, stamp_ns: int) -> bool:
 
 def robot_grid(probe: Probe) -> GridReplica | None:
     """The robot's own grid, from its mapper's snapshot (through both routers)."""
-    for snapshot in probe.bus.get(keys.grid_snapshot_key("r1"), GridSnapshot, timeout=5.0):
-        replica = GridReplica("r1")
-        replica.on_snapshot(snapshot)
-        return replica
-    return None
+    snapshot = fetch_snapshot(probe.bus, "r1", timeout_s=5.0)
+    if snapshot is None:
+        return None
+    replica = GridReplica("r1")
+    replica.on_snapshot(snapshot)
+    return replica
 
 
 def archive_matches_robot(client: httpx.Client, probe: Probe) -> bool:
