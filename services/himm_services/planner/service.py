@@ -54,6 +54,12 @@ class PlannerSettings(HimmSettings):
     goal_x_m: float | None = Field(None, description="initial goal x [m] (else wait for a goal message)")
     goal_y_m: float | None = Field(None, description="initial goal y [m]")
     snapshot_retry_s: float = Field(0.5, gt=0, description="interval between snapshot queries [s]")
+    snapshot_stall_s: float = Field(
+        3.0,
+        gt=0,
+        description="a snapshot query without a whole snapshot after this long no longer holds back "
+        "another one [s] (a query can hang until its 30 s timeout when its replies are lost)",
+    )
     max_goal_distance_m: float = Field(
         1000.0, gt=0, le=1e6, description="goals farther from the robot are refused (dropped, counted) [m]"
     )
@@ -257,11 +263,14 @@ class Planner:
             )
             if stale and plan.pose is not None and now - plan.delta_at > self.settings.stale_after_s / 3:
                 self.publish(plan, time.time_ns(), 0.0, plan.heading, "stale")
+            waited = now - plan.snapshot_asked_at
             if (
                 plan.replica.needs_snapshot
-                and not plan.snapshot_fetching
-                and now - plan.snapshot_asked_at > self.settings.snapshot_retry_s
+                and waited > self.settings.snapshot_retry_s
+                and (not plan.snapshot_fetching or waited > self.settings.snapshot_stall_s)
             ):
+                if plan.snapshot_fetching:  # the last one stalls: ask again beside it
+                    self.bus.counters.add("snapshot_queries_stalled")
                 plan.snapshot_asked_at = now
                 plan.snapshot_fetching = True
                 self.bus.counters.add("snapshot_queries")
