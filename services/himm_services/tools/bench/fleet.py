@@ -46,6 +46,10 @@ COURSE = "cluttered"
 FIRST_INDEX = 150
 
 
+#: A simulated robot's scan period [s]: a grid delta each.
+SCAN_PERIOD_S = 0.160
+
+
 def _cpu(supervisor: Supervisor, name: str) -> tuple[int, float] | None:
     child = supervisor.children[name]
     if child.process is None or child.process.poll() is not None:
@@ -75,6 +79,15 @@ def _all_online(client: httpx.Client, robots: int) -> bool:
     return sum(1 for r in listed if r["online"]) >= robots
 
 
+def _deltas_flowing(client: httpx.Client, robots: int, probe_s: float = 1.0) -> bool:
+    """Whether the archive takes at least half the robots' grid deltas (one a scan each)
+    over ``probe_s`` [s]."""
+    before = _metric(client, "himm_archive_deltas_applied_total")
+    time.sleep(probe_s)
+    after = _metric(client, "himm_archive_deltas_applied_total")
+    return after - before >= 0.5 * robots * probe_s / SCAN_PERIOD_S
+
+
 def measure(robots: int, window: float, root: Path, startup_timeout: float = 180.0) -> dict[str, Any]:
     """One fleet size: start the split stack, wait for every robot, measure, stop."""
     stack = SplitStack(root, robots=robots, course=COURSE, first_index=FIRST_INDEX, api_token="bench-token")
@@ -88,6 +101,14 @@ def measure(robots: int, window: float, root: Path, startup_timeout: float = 180
                 )
             stack.poll()
             time.sleep(0.5)
+        # Online is a status; a mapper still compiling its kernels (a cold numba cache)
+        # sends no deltas yet. The window starts once every robot's deltas arrive.
+        while not _deltas_flowing(client, robots):
+            if time.monotonic() > deadline:
+                raise RuntimeError(
+                    f"{robots} robot(s)' grid deltas not reaching the archive after {startup_timeout:.0f} s"
+                )
+            stack.poll()
         names = ("router", "archive")
         routers = [h.supervisor for h in stack.hosts]
         fleet0 = {n: _cpu(stack.fleet, n) for n in names}
