@@ -51,3 +51,44 @@ def test_a_goal_beyond_the_limit_is_refused_and_counted_and_a_near_one_is_taken(
         planner.handle(inbound("goal", keys.goal_key("r1"), absurd))
         tick()
         assert planner.robots["r1"].goal == (3.0, 0.0) and bus.counters.get("goals_refused") == 2
+
+
+def test_the_newest_odometry_is_taken_once_a_cycle_and_garbage_in_its_place_is_dropped() -> None:
+    port = free_port()
+    settings = PlannerSettings(
+        zenoh_mode="peer", zenoh_listen=[f"tcp/127.0.0.1:{port}"], zenoh_insecure=True, robots=["r1"]
+    )
+    drive_settings = PlannerSettings(
+        zenoh_mode="peer", zenoh_connect=[f"tcp/127.0.0.1:{port}"], zenoh_insecure=True, robots=["r1"]
+    )
+    with Bus(settings, "planner") as bus, Bus(drive_settings, "drive-gateway") as drive:
+        planner = Planner(settings, bus, Inbox())
+        plan = planner.robots["r1"]
+        raw = drive._session().declare_publisher(keys.odom_key("r1"))
+
+        def taken(now: float) -> bool:
+            planner.take_odometry(plan, now)
+            return plan.pose is not None
+
+        def odom(x: float) -> bytes:
+            return codec.encode(Odometry("r1", int(x), time.time_ns(), "odom", x, 0.0, 0.0, 0.5, 0.0))
+
+        deadline = time.monotonic() + 30.0
+        while not taken(time.monotonic()):  # until the two sessions have found each other
+            assert time.monotonic() < deadline, "no odometry arrived"
+            raw.put(odom(1.0))
+            time.sleep(0.05)
+        received = bus.counters.get("received_odometry")
+        for x in (2.0, 3.0, 4.0):  # three samples before a take: the newest is the one kept
+            raw.put(odom(x))
+        while plan.pose.x != 4.0:
+            assert time.monotonic() < deadline, f"the newest pose never came: {plan.pose}"
+            time.sleep(0.01)
+            taken(time.monotonic())
+        assert bus.counters.get("received_odometry") - received < 3  # the replaced ones cost nothing
+        raw.put(b"\xc1 not msgpack")
+        while bus.counters.get("malformed_odometry") == 0:
+            assert time.monotonic() < deadline, "the garbage was never taken"
+            planner.take_odometry(plan, time.monotonic())
+            time.sleep(0.01)
+        assert plan.pose.x == 4.0  # the pose it had

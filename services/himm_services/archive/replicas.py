@@ -67,6 +67,9 @@ def archive_map_id(robot: str, mapper_map_id: str) -> str:
 
 
 _INITIAL_BACKOFF_S = 0.25
+#: The worker's periodic duties (snapshot queries, version writes, pruning, status) run at
+#: most this often [s]: each looks at every robot, so not after every delta of a fleet.
+DUTY_PERIOD_S = 0.05
 
 
 # ---------------------------------------------------------------------- inbox items
@@ -709,7 +712,7 @@ class ArchiveWorker:
 
     # -- the thread
     def _run(self) -> None:
-        next_status = 0.0
+        next_status = next_duties = 0.0
         while not self._stop.is_set():
             item = self.inbox.take(timeout=0.05)
             now = time.monotonic()
@@ -723,6 +726,9 @@ class ArchiveWorker:
                             break
                         self._handle(more, time.monotonic())
                 now = time.monotonic()
+                if now < next_duties:  # not after every delta: they look at every robot
+                    continue
+                next_duties = now + DUTY_PERIOD_S
                 for robot, query in self.core.due_queries(now):
                     self._query(robot, query)
                 self.core.due_versions(now)

@@ -17,6 +17,7 @@ import threading
 import uuid
 from dataclasses import dataclass, field
 
+import numpy as np
 import zenoh
 from pydantic import Field
 
@@ -106,7 +107,25 @@ class Mapper:
         reply_many(query, answers)
 
 
+def warm_up(settings: MapperSettings) -> None:
+    """Scans on a throwaway grid that grows (tiles added, its journal and index enlarged),
+    a delta and a snapshot, so that every compiled kernel is compiled or loaded from
+    numba's cache now, not in the middle of the first real scans."""
+    grid = HistogramGrid(HimmParams(cell_size=settings.cell_size_m, gro=settings.gro))
+    point = grid.checkpoint()
+    for step in range(400):  # new tiles, then the same ones each epoch until the journal compacts
+        origins = np.arange(0.0, 60.0, 6.0) + min(step, 8) * 60.0
+        n = origins.size
+        readings = [origins, origins * 0.5, np.linspace(0.0, 6.0, n), np.full(n, 1.0 + (step % 2))]
+        for array in readings:
+            array.flags.writeable = False  # as decoded from the bus: read-only views
+        grid.apply(*readings)
+        _, point = delta_since(grid, point, "warm-up", "warm-up", step + 1, 0)
+    snapshot_chunks(snapshot_of(grid, "warm-up", "warm-up", 400, 0), 1)
+
+
 def serve(settings: MapperSettings, runtime: Runtime) -> None:
+    warm_up(settings)
     with Bus(settings, "mapper") as bus:
         mapper = Mapper(settings, bus)
         queries: Inbox[zenoh.Query] = Inbox(maxlen=256)

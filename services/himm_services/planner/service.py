@@ -7,9 +7,11 @@ For every delta (one per scan) it runs the same :class:`himm.planning.navigator.
 the in-process harness uses, around the planner ``HIMM_PLANNER`` names (any planner of
 :mod:`himm.planning.registry`, plug-ins included), and publishes a :class:`DriveCommand`,
 stamped with the scan's stamp so the reaction latency can be measured, and, for planners
-that make one, the polar histogram for monitors. Deltas,
-odometry and scans are handled on zenoh's network thread as they arrive (no hand-off to
-another thread on the reaction path); goals and snapshots on the service's own. A planner
+that make one, the polar histogram for monitors (``histogram_hz``, 2 Hz). Deltas
+and scans are handled on zenoh's network thread as they arrive (no hand-off to another
+thread on the reaction path); goals, snapshots and the periodic replans of the global
+path on the service's own, after the command they would have held up. Odometry (25 Hz)
+is not handled as it arrives: zenoh keeps the newest sample and each cycle takes it. A planner
 that uses raw readings gets the robot's sonar scans too. When odometry or map updates are
 older than ``stale_after_s`` (300 ms), it commands zero speed.
 """
@@ -40,7 +42,7 @@ from himm.wire.messages import (
     PolarHistogram,
     SonarScan,
 )
-from himm_services.runtime.bus import Bus, Flow, Inbound, Inbox, TypedPublisher
+from himm_services.runtime.bus import Bus, Flow, Inbound, Inbox, Latest, TypedPublisher
 from himm_services.runtime.process import Runtime, run_service
 from himm_services.runtime.settings import HimmSettings
 from himm_services.runtime.snapshot_fetch import fetch_snapshot
@@ -54,6 +56,14 @@ class PlannerSettings(HimmSettings):
     goal_x_m: float | None = Field(None, description="initial goal x [m] (else wait for a goal message)")
     goal_y_m: float | None = Field(None, description="initial goal y [m]")
     snapshot_retry_s: float = Field(0.5, gt=0, description="interval between snapshot queries [s]")
+    histogram_hz: float = Field(
+        2.0,
+        ge=0,
+        le=100,
+        description="polar histograms for monitors, at most this often per robot [Hz] (0: none; "
+        "one per cycle is 6.25 Hz): they are for people to look at, and each costs the planner "
+        "and the router as much as a command",
+    )
     snapshot_stall_s: float = Field(
         3.0,
         gt=0,
@@ -78,6 +88,7 @@ class RobotPlan:
     cmd_pub: TypedPublisher[DriveCommand]
     hist_pub: TypedPublisher[PolarHistogram]
     goal_pub: TypedPublisher[Goal]
+    odometry: Latest  # the newest odometry, kept by zenoh, taken once a cycle
     goal: tuple[float, float] | None = None
     goal_tolerance_m: float = 0.3
     goal_stamp_ns: int = 0
@@ -85,7 +96,9 @@ class RobotPlan:
     pose: Pose | None = None
     speed: float = 0.0
     heading: float = 0.0
-    odom_at: float = -math.inf  # monotonic arrival of the newest odometry
+    odom_at: float = -math.inf  # monotonic arrival of the newest odometry (at the latest)
+    odom_taken_at: float = -math.inf  # when the odometry was last taken
+    histogram_at: float = -math.inf  # when the last polar histogram was published
     delta_at: float = -math.inf  # monotonic arrival of the newest applied delta
     snapshot_asked_at: float = -math.inf
     snapshot_fetching: bool = False  # a fetch thread is under way (a large map takes seconds)
@@ -113,12 +126,16 @@ class Planner:
                 # blocking put bound for a router whose link is down holds up the robot's
                 # router, and the drive commands behind it, until the link times out.
                 bus.publisher(keys.goal_active_key(robot), Goal, Flow.STATUS, "goal_active"),
+                bus.latest(keys.odom_key(robot), "odometry"),
             )
             if settings.goal_x_m is not None and settings.goal_y_m is not None:
                 plan.goal = (settings.goal_x_m, settings.goal_y_m)
                 plan.goal_stamp_ns = time.time_ns()
             self.robots[robot] = plan
         self.started = time.monotonic()
+        #: Robots whose global path is due, replanned on the service's thread after their
+        #: command is out (never between a scan and its command).
+        self.replans_due: set[str] = set()
         #: Held while any input is handled: deltas, odometry and scans come on zenoh's
         #: thread (no hand-off on the reaction path), goals and snapshots on the service's.
         #: Reentrant: a put that zenoh delivers locally must not deadlock.
@@ -133,15 +150,10 @@ class Planner:
                 outcome = plan.replica.on_delta(delta)
                 if outcome is DeltaOutcome.APPLIED:
                     plan.delta_at = now
+                    self.take_odometry(plan, now)
                     self.command(plan, delta.stamp_ns, now)
         elif inbound.topic == "odometry":
-            odom = self.bus.decode(inbound, Odometry)
-            if odom is not None and (plan := self._plan_for(odom.robot_id, inbound)) is not None:
-                if plan.pose is None:
-                    plan.heading = odom.yaw_rad
-                plan.pose = Pose(odom.x_m, odom.y_m, odom.yaw_rad)
-                plan.speed = odom.speed_mps
-                plan.odom_at = now
+            self.on_odometry(inbound, now)
         elif inbound.topic == "goal":
             goal = self.bus.decode(inbound, Goal)
             if goal is not None and (plan := self._plan_for(goal.robot_id, inbound)) is not None:
@@ -156,6 +168,35 @@ class Planner:
             scan = self.bus.decode(inbound, SonarScan)
             if scan is not None and (plan := self._plan_for(scan.robot_id, inbound)) is not None:
                 plan.readings = Readings(scan.x_m, scan.y_m, scan.theta_rad, scan.range_m)
+
+    def on_odometry(self, inbound: Inbound, arrived_at: float) -> None:
+        """The robot's pose and speed from an odometry sample that arrived at ``arrived_at``
+        (monotonic [s])."""
+        odom = self.bus.decode(inbound, Odometry)
+        if odom is not None and (plan := self._plan_for(odom.robot_id, inbound)) is not None:
+            if plan.pose is None:
+                plan.heading = odom.yaw_rad
+            plan.pose = Pose(odom.x_m, odom.y_m, odom.yaw_rad)
+            plan.speed = odom.speed_mps
+            plan.odom_at = max(plan.odom_at, arrived_at)
+
+    def take_odometry(self, plan: RobotPlan, now: float) -> None:
+        """The newest odometry zenoh kept for the robot, if one came since the last take;
+        it arrived after that take, so that is the arrival the freshness check assumes (it
+        never thinks the pose newer than it is)."""
+        sample = plan.odometry.take()
+        if sample is not None:
+            self.on_odometry(sample, plan.odom_taken_at)
+        plan.odom_taken_at = now
+
+    def replan(self) -> None:
+        """The global paths that fell due in the last cycles (off the reaction path)."""
+        while self.replans_due:
+            plan = self.robots[self.replans_due.pop()]
+            if plan.navigator.replan_wanted and plan.pose is not None and plan.goal is not None:
+                grid = plan.replica.grid
+                if grid is not None:
+                    plan.navigator.replan(grid, plan.pose, plan.goal, time.monotonic() - self.started)
 
     def on_snapshot(self, snapshot: Snapshot) -> None:
         """Resync a replica from a whole snapshot (a late one must not take a synced map back)."""
@@ -197,8 +238,18 @@ class Planner:
             return
         # The measured steering direction (the odometry yaw), not the last command: they
         # differ while the drive is still turning (see himm.simulation.harness).
-        command = plan.navigator.step(
-            grid, plan.pose, plan.goal, plan.pose.yaw, plan.speed, now - self.started, 0.16, plan.readings
+        # A periodic replan of the global path is left for after the command (replan()).
+        navigator = plan.navigator
+        command = navigator.step(
+            grid,
+            plan.pose,
+            plan.goal,
+            plan.pose.yaw,
+            plan.speed,
+            now - self.started,
+            0.16,
+            plan.readings,
+            defer_replan=True,
         )
         if command.arrived:
             if plan.speed > 0:
@@ -207,8 +258,18 @@ class Planner:
         else:
             plan.heading = command.steer
             self.publish(plan, stamp_ns, command.speed, command.steer, plan.navigator.planner.name)
-        if command.histogram is not None:
+        if navigator.replan_wanted:
+            self.replans_due.add(plan.robot)
+        if command.histogram is not None and self._histogram_due(plan, now):
             self.publish_histogram(plan, stamp_ns, command)
+
+    def _histogram_due(self, plan: RobotPlan, now: float) -> bool:
+        hz = self.settings.histogram_hz
+        # a little slack, so that 6.25 Hz cycles give every histogram at 6.25 Hz or more
+        if hz <= 0 or now - plan.histogram_at < 0.9 / hz:
+            return False
+        plan.histogram_at = now
+        return True
 
     def announce_goal(self, plan: RobotPlan) -> None:
         """The goal the robot drives to, on ``goal/active`` (monitors and the archive show
@@ -257,6 +318,8 @@ class Planner:
             self.on_snapshot(snapshot)
         now = time.monotonic()
         for plan in self.robots.values():
+            if now - plan.odom_at > self.settings.stale_after_s:  # look again before calling it stale
+                self.take_odometry(plan, now)
             stale = (
                 now - plan.odom_at > self.settings.stale_after_s
                 or now - plan.delta_at > self.settings.stale_after_s
@@ -314,7 +377,6 @@ def serve(settings: PlannerSettings, runtime: Runtime) -> None:
 
         for robot in settings.robots:
             bus.subscribe(keys.grid_delta_key(robot), "grid_delta", on_input)
-            bus.subscribe(keys.odom_key(robot), "odometry", on_input)
             bus.subscribe(keys.goal_key(robot), "goal", inbox)
             if planner.robots[robot].navigator.planner.uses_readings:
                 bus.subscribe(keys.sonar_scan_key(robot), "sonar_scan", on_input)
@@ -326,6 +388,9 @@ def serve(settings: PlannerSettings, runtime: Runtime) -> None:
             if inbound is not None:
                 with planner.lock:
                     runtime.timed(planner.handle, inbound, inbound.topic, bus.counters, inbox)
+            if planner.replans_due:
+                with planner.lock:
+                    planner.replan()
             if time.monotonic() >= next_watch:
                 next_watch = time.monotonic() + 0.05
                 with planner.lock:

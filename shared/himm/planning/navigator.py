@@ -7,7 +7,11 @@ The in-process harness and the planner service both drive through a
 * farther than the global planner's look-ahead, and with ``global_path`` on, an A*
   path on the robot's own map is planned every ``replan_period`` (and for every new
   goal), and the planner steers for a *carrot* ``lookahead`` metres along it
-  (:mod:`himm.planning.global_planner`); otherwise straight for the goal;
+  (:mod:`himm.planning.global_planner`); otherwise straight for the goal. A caller on a
+  deadline (the planner service, between a scan and its command) may defer the periodic
+  replan (``defer_replan``): the cycle steers along the path it has, and the caller runs
+  :meth:`Navigator.replan` once the command is out. A new goal, or no path yet, is
+  planned at once either way;
 * cells farther than the goal plus the robot's radius are beyond the planner's
   horizon: they cannot block the way, and without this a goal beside a wall is
   unreachable.
@@ -63,6 +67,8 @@ class Navigator:
         self._planned_at = -math.inf
         self._planned_for: tuple[float, float] | None = None
         self.replans = 0
+        #: A periodic replan was due in a cycle that deferred it: call :meth:`replan`.
+        self.replan_wanted = False
 
     def step(
         self,
@@ -74,17 +80,20 @@ class Navigator:
         now: float,
         dt: float,
         readings: Readings | None = None,
+        defer_replan: bool = False,
     ) -> Command:
         """Plan one cycle toward ``goal`` [m] at time ``now`` [s].
 
         ``heading`` is the measured steering direction [rad], ``speed`` the measured
-        speed [m/s], ``dt`` the control period [s].
+        speed [m/s], ``dt`` the control period [s]. With ``defer_replan``, a periodic
+        replan of the global path that falls due is left to the caller
+        (:attr:`replan_wanted`, :meth:`replan`).
         """
         distance = math.hypot(goal[0] - pose.x, goal[1] - pose.y)
         if distance <= self.params.goal_tolerance:
             self.target = goal
             return Command(0.0, heading, arrived=True)
-        target = self._target(grid, pose, goal, distance, now)
+        target = self._target(grid, pose, goal, distance, now, defer_replan)
         self.target = target
         request = PlanRequest(
             grid=grid,
@@ -106,16 +115,30 @@ class Navigator:
             return math.nan
         return math.atan2(self.target[1] - pose.y, self.target[0] - pose.x)
 
+    def replan(self, grid: HistogramGrid, pose: Pose, goal: tuple[float, float], now: float) -> None:
+        """Plan the global path from ``pose`` to ``goal`` [m] on ``grid`` now (time ``now`` [s])."""
+        self.path = plan_path(grid, (pose.x, pose.y), goal, self.params.global_planner)
+        self._planned_at, self._planned_for = now, goal
+        self.replans += 1
+        self.replan_wanted = False
+
     def _target(
-        self, grid: HistogramGrid, pose: Pose, goal: tuple[float, float], distance: float, now: float
+        self,
+        grid: HistogramGrid,
+        pose: Pose,
+        goal: tuple[float, float],
+        distance: float,
+        now: float,
+        defer_replan: bool,
     ) -> tuple[float, float]:
         global_params = self.params.global_planner
         if not self.params.global_path or distance <= global_params.lookahead:
             return goal
-        if now - self._planned_at >= global_params.replan_period or goal != self._planned_for:
-            self.path = plan_path(grid, (pose.x, pose.y), goal, global_params)
-            self._planned_at, self._planned_for = now, goal
-            self.replans += 1
+        due = now - self._planned_at >= global_params.replan_period
+        if goal != self._planned_for or (due and not defer_replan):
+            self.replan(grid, pose, goal, now)
+        elif due:
+            self.replan_wanted = True
         if self.path is None:
             return goal
         return carrot(self.path, (pose.x, pose.y), global_params.lookahead)

@@ -99,3 +99,22 @@ def test_a_goal_a_thousand_kilometres_away_plans_in_bounded_memory() -> None:
         end = path[-1]
         assert 0 < math.hypot(*end) <= params.reach  # toward the goal, within the box
         assert (end[0] * goal[0] >= 0) and (end[1] * goal[1] >= 0)
+
+
+def test_a_deferred_replan_is_left_to_the_caller_but_a_new_goal_is_planned_at_once() -> None:
+    grid = wall(HistogramGrid(), 20, -20, 5)
+    planner = Recorder()
+    nav = Navigator(planner, NavigatorParams(global_planner=GlobalPlannerParams(lookahead=1.5)))
+    start, goal = Pose(0.05, 0.05, 0.0), (4.05, 0.05)
+    nav.step(grid, start, goal, 0.0, 0.0, now=0.0, dt=0.16, defer_replan=True)
+    assert nav.replans == 1 and not nav.replan_wanted  # the first path for a goal: at once
+    first = nav.path
+    nav.step(grid, start, goal, 0.0, 0.0, now=1.0, dt=0.16, defer_replan=True)
+    assert nav.replans == 1 and nav.replan_wanted and nav.path is first  # due, deferred
+    assert planner.requests[-1].target == planner.requests[0].target  # steered on the old path
+    nav.replan(grid, start, goal, now=1.01)
+    assert nav.replans == 2 and not nav.replan_wanted
+    nav.step(grid, start, goal, 0.0, 0.0, now=1.5, dt=0.16, defer_replan=True)
+    assert nav.replans == 2 and not nav.replan_wanted  # within the period of the last replan
+    nav.step(grid, start, (0.05, 4.05), 0.0, 0.0, now=1.6, dt=0.16, defer_replan=True)
+    assert nav.replans == 3  # a new goal: at once, deferred or not

@@ -84,7 +84,7 @@ class _Probe:
     """Scans and commands as they arrive, matched by the scan's stamp (or, for the relays
     of the bus-alone run, by the number their payloads start with)."""
 
-    def __init__(self, config: StackConfig, raw: bool = False) -> None:
+    def __init__(self, config: StackConfig, raw: bool = False, deltas: bool = True) -> None:
         self.inbox: Inbox[Inbound] = Inbox(maxlen=1_000_000)
         self.raw = raw
         self.sizes: dict[str, list[int]] = {topic: [] for topic in DEFAULT_SIZES}
@@ -93,7 +93,8 @@ class _Probe:
         self.bus.subscribe(keys.sonar_scan_key("*"), "sonar_scan", self.inbox)
         self.bus.subscribe(keys.drive_cmd_key("*"), "drive_cmd", self.inbox)
         if not raw:
-            self.bus.subscribe(keys.grid_delta_key("*"), "grid_delta", self.inbox)
+            if deltas:  # only for their sizes (the bus-alone run's payloads): the router's work
+                self.bus.subscribe(keys.grid_delta_key("*"), "grid_delta", self.inbox)
             self.bus.subscribe("himm/*/status/sonar-gateway", "status", self.inbox)
 
     def collect(self, seconds: float) -> tuple[list[float], dict[str, int], dict[str, int], int]:
@@ -221,7 +222,7 @@ def measure(
     services = tuple(s for s in START_ORDER if s != "archive" or (with_archive and _has_archive()))
     supervisor = Supervisor(config, services=services)
     supervisor.start()
-    probe = _Probe(config)
+    probe = _Probe(config, deltas=sizes is not None)
     try:
         stop = threading.Event()
 
