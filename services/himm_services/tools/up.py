@@ -105,7 +105,7 @@ class Supervisor:
             text=True,
             bufsize=1,
             start_new_session=True,
-            preexec_fn=_background if _simulated_hardware(child) else _die_with_parent,
+            preexec_fn=_background if _background_child(child) else _die_with_parent,
         )
         child.started_at = time.monotonic()
         child.pump = threading.Thread(target=self._pump, args=(child, child.process), daemon=True)
@@ -208,14 +208,19 @@ def _die_with_parent() -> None:
         pass
 
 
-def _simulated_hardware(child: Child) -> bool:
-    """The simulator backends stand in for hardware that would run elsewhere."""
-    return child.name in ("sonar-gateway", "drive-gateway") and child.env.get("HIMM_BACKEND", "sim") == "sim"
+def _background_child(child: Child) -> bool:
+    """Off the reaction path: the simulator backends (they stand in for hardware that would
+    run elsewhere) and the archive (versions, pictures, REST: seconds matter there, not
+    milliseconds)."""
+    simulated = (
+        child.name in ("sonar-gateway", "drive-gateway") and child.env.get("HIMM_BACKEND", "sim") == "sim"
+    )
+    return simulated or child.name == "archive"
 
 
 def _background() -> None:
-    """Simulated hardware runs at a lower priority (nice 5) than the services on the
-    reaction path (router, mapper, planner), which then win the cores on wake-up."""
+    """Simulated hardware and the archive run at a lower priority (nice 5) than the services
+    on the reaction path (router, mapper, planner), which then win the cores on wake-up."""
     _die_with_parent()
     os.nice(5)
 
