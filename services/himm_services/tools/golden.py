@@ -27,6 +27,7 @@ from himm.wire.codec import SCHEMAS, encode
 from himm.wire.messages import (
     INT64_MAX,
     INT64_MIN,
+    MAX_COMMAND_AGE_S,
     MAX_COUNTER_KEY_CHARS,
     MAX_COUNTERS,
     MAX_TEXT_CHARS,
@@ -39,6 +40,7 @@ from himm.wire.messages import (
     Message,
     Odometry,
     PolarHistogram,
+    RobotState,
     ServiceStatus,
     SimTruth,
     SonarScan,
@@ -344,6 +346,40 @@ def examples() -> dict[str, Message]:
             collision_x_m=2.875,
             collision_y_m=4.375,
         ),
+        "himm.robot_state_v1": RobotState(
+            robot_id="carmel",
+            seq=42,
+            stamp_ns=T0 + 200_000_000,
+            frame_id="odom",
+            x_m=3.0,
+            y_m=4.25,
+            yaw_rad=1.5,
+            speed_mps=0.5,
+            command_source="vfh+",
+            command_seq=1234,
+            command_speed_mps=0.625,
+            command_age_s=0.0625,
+            watchdog_stopped=False,
+            collided=False,
+            collision_what="",
+        ),
+        "himm.robot_state_v1_stopped": RobotState(
+            robot_id="carmel",
+            seq=43,
+            stamp_ns=T0 + 400_000_000,
+            frame_id="odom",
+            x_m=2.875,
+            y_m=4.375,
+            yaw_rad=-1.5,
+            speed_mps=0.0,
+            command_source="",
+            command_seq=0,
+            command_speed_mps=0.0,
+            command_age_s=MAX_COMMAND_AGE_S,  # no command yet: the cap
+            watchdog_stopped=True,
+            collided=True,
+            collision_what="person",
+        ),
         "himm.goal_v1": Goal(
             robot_id="carmel",
             stamp_ns=T0,
@@ -427,6 +463,7 @@ def invalid_examples() -> dict[str, tuple[bytes, dict[str, Any]]]:
     hist = _example(ex, "himm.vfh_histogram_v1", PolarHistogram)
     drive = _example(ex, "himm.drive_cmd_v1", DriveCommand)
     status = _example(ex, "himm.status_v1", ServiceStatus)
+    state = _example(ex, "himm.robot_state_v1", RobotState)
     n = len(sonar.range_m)
 
     def scan_with(count: int) -> bytes:
@@ -615,6 +652,41 @@ def invalid_examples() -> dict[str, tuple[bytes, dict[str, Any]]]:
             "himm.vfh_histogram",
             "blocked",
             "bool",
+        ),
+        (
+            "state_inf_command_age",
+            _mutated(state, command_age_s=math.inf),
+            "himm.robot_state",
+            "command_age_s",
+            "finite: no command yet is sent as the cap, 3600",
+        ),
+        (
+            "state_command_age_over_cap",
+            _mutated(state, command_age_s=MAX_COMMAND_AGE_S * 2),
+            "himm.robot_state",
+            "command_age_s",
+            "at most 3600 s",
+        ),
+        (
+            "state_negative_command_age",
+            _mutated(state, command_age_s=-0.5),
+            "himm.robot_state",
+            "command_age_s",
+            ">= 0",
+        ),
+        (
+            "state_int_as_bool",
+            _mutated(state, watchdog_stopped=1),
+            "himm.robot_state",
+            "watchdog_stopped",
+            "bool",
+        ),
+        (
+            "state_source_too_long",
+            _mutated(state, command_source="x" * 257),
+            "himm.robot_state",
+            "command_source",
+            "256",
         ),
         ("status_unknown_state", _mutated(status, state="fine"), "himm.status", "state", "enum"),
         ("status_bad_service", _mutated(status, service="Mapper"), "himm.status", "service", "a-z"),

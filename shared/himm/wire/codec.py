@@ -47,7 +47,7 @@ SCHEMAS: Mapping[str, type[Message]] = MappingProxyType({cls.SCHEMA: cls for cls
 
 #: Longest msgpack str: MAX_TEXT_CHARS code points of up to 4 UTF-8 bytes each.
 MAX_STR_BYTES = 4 * MAX_TEXT_CHARS
-#: Most entries of any map (the top level has at most 13 fields; counters at most 64).
+#: Most entries of any map (the top level has at most 17 keys; counters at most 64).
 MAX_MAP_LEN = 64
 #: Most elements of a msgpack array. Version 1 has none (arrays travel as bin); the
 #: allowance is for fields added later within the version.

@@ -27,6 +27,7 @@ from himm.wire.messages import (
     Message,
     Odometry,
     PolarHistogram,
+    RobotState,
     ServiceStatus,
     SimTruth,
     SonarScan,
@@ -42,6 +43,7 @@ __all__ = [
     "Topic",
     "alive_key",
     "drive_cmd_key",
+    "drive_state_key",
     "goal_active_key",
     "goal_key",
     "grid_delta_key",
@@ -49,6 +51,7 @@ __all__ = [
     "odom_key",
     "parse_key",
     "robot_from_key",
+    "sim_truth_key",
     "sonar_scan_key",
     "status_key",
     "validate_robot_id",
@@ -84,6 +87,7 @@ TOPICS: Mapping[str, Topic] = MappingProxyType(
         "goal_active": Topic(f"{PREFIX}/{{robot}}/goal/active", Goal),
         "status": Topic(f"{PREFIX}/{{robot}}/status/{{service}}", ServiceStatus),
         "sim_truth": Topic(f"{PREFIX}/{{robot}}/sim/truth", SimTruth),
+        "drive_state": Topic(f"{PREFIX}/{{robot}}/drive/state", RobotState),
     }
 )
 
@@ -149,6 +153,11 @@ def vfh_histogram_key(robot: str) -> str:
 def drive_cmd_key(robot: str) -> str:
     """``himm/{robot}/drive/cmd``: DriveCommand messages."""
     return _key("drive_cmd", robot)
+
+
+def drive_state_key(robot: str) -> str:
+    """``himm/{robot}/drive/state``: RobotState messages (the drive gateway's summary)."""
+    return _key("drive_state", robot)
 
 
 def goal_key(robot: str) -> str:

@@ -209,12 +209,12 @@ def _int_rule(lo: int, hi: int) -> Rule:
     return Rule("int", check, limits=(("minimum", lo), ("maximum", hi)))
 
 
-def _float_rule(*, lo: float | None = None, lo_open: bool = False) -> Rule:
-    """A finite float; optionally ``> lo`` (lo_open) or ``>= lo``."""
+def _float_rule(*, lo: float | None = None, lo_open: bool = False, hi: float | None = None) -> Rule:
+    """A finite float; optionally ``> lo`` (lo_open) or ``>= lo``, and ``<= hi``."""
 
     def check(name: str, value: Any) -> float:
         if type(value) is float and value - value == 0.0:  # finite (inf - inf and NaN are NaN)
-            if lo is None or (value > lo if lo_open else value >= lo):
+            if (lo is None or (value > lo if lo_open else value >= lo)) and (hi is None or value <= hi):
                 return value
         if isinstance(value, bool | np.bool_) or not isinstance(
             value, int | float | np.integer | np.floating
@@ -228,9 +228,15 @@ def _float_rule(*, lo: float | None = None, lo_open: bool = False) -> Rule:
             raise MessageError(f"{name}: must be finite, got {number!r}")
         if lo is not None and (number <= lo if lo_open else number < lo):
             raise MessageError(f"{name}: must be {'>' if lo_open else '>='} {lo}, got {number!r}")
+        if hi is not None and number > hi:
+            raise MessageError(f"{name}: must be <= {hi}, got {number!r}")
         return number
 
-    bound = () if lo is None else ((("exclusiveMinimum" if lo_open else "minimum"), lo),)
+    bound: tuple[tuple[str, Any], ...] = (
+        () if lo is None else ((("exclusiveMinimum" if lo_open else "minimum"), lo),)
+    )
+    if hi is not None:
+        bound += (("maximum", hi),)
     return Rule("float", check, limits=bound)
 
 
@@ -738,7 +744,6 @@ class ServiceStatus(Message):
     counters: Mapping[str, int] = _wire(_COUNTERS)
 
 
-#: Every message class of the contract, in the order of proto/README.md.
 @dataclass(frozen=True, eq=False, slots=True)
 class SimTruth(Message):
     """Ground truth from the drive gateway's simulator: the true pose and any collision.
@@ -781,6 +786,60 @@ class SimTruth(Message):
     collision_y_m: float = _wire(_FINITE)
 
 
+#: Largest :attr:`RobotState.command_age_s` [s]: an hour or more since the last drive
+#: command, or none yet, is sent as this.
+MAX_COMMAND_AGE_S = 3600.0
+
+
+@dataclass(frozen=True, eq=False, slots=True)
+class RobotState(Message):
+    """A low-rate summary of a robot's drive, from its drive gateway (version 1).
+
+    Topic ``himm/{robot}/drive/state``, at the gateway's ``state_hz`` (5 Hz by default):
+    what a fleet view needs (pose, speed, the last command and the watchdog, a
+    collision) without the 25 Hz odometry and the planner's command stream.
+
+    Attributes:
+        robot_id: robot the state belongs to.
+        seq: message counter (uint64).
+        stamp_ns: instant of the pose [ns].
+        frame_id: frame of the pose (normally "odom", as the odometry's).
+        x_m, y_m: position in frame_id [m]; finite.
+        yaw_rad: heading in frame_id [rad, CCW from +x]; finite.
+        speed_mps: translational speed [m/s]; finite, >= 0.
+        command_source: source of the last drive command the gateway applied (e.g.
+            "vfh+", "arrived", "waiting", "stale"); "" if none yet (0..256 characters).
+        command_seq: seq of that command (uint64; 0 if none yet).
+        command_speed_mps: speed that command asked for [m/s]; finite, >= 0 (0 if none).
+        command_age_s: time since that command arrived at the gateway [s]; finite,
+            0..3600: an hour or more, or no command yet, is sent as 3600 (the cap).
+        watchdog_stopped: the gateway's watchdog holds the robot stopped: no command
+            within its period (or none yet).
+        collided: the robot has touched an obstacle and stopped (simulator; a real
+            drive reports false).
+        collision_what: what it touched ("" if it has not; 0..256 characters).
+    """
+
+    SCHEMA: ClassVar[str] = "himm.robot_state"
+
+    robot_id: str = _wire(_ROBOT_ID)
+    seq: int = _wire(_UINT64)
+    stamp_ns: int = _wire(_INT64)
+    frame_id: str = _wire(_FRAME)
+    x_m: float = _wire(_FINITE)
+    y_m: float = _wire(_FINITE)
+    yaw_rad: float = _wire(_FINITE)
+    speed_mps: float = _wire(_NONNEGATIVE)
+    command_source: str = _wire(_TEXT)
+    command_seq: int = _wire(_UINT64)
+    command_speed_mps: float = _wire(_NONNEGATIVE)
+    command_age_s: float = _wire(_float_rule(lo=0.0, hi=MAX_COMMAND_AGE_S))
+    watchdog_stopped: bool = _wire(_BOOL)
+    collided: bool = _wire(_BOOL)
+    collision_what: str = _wire(_TEXT)
+
+
+#: Every message class of the contract, in the order of proto/README.md.
 MESSAGE_TYPES: tuple[type[Message], ...] = (
     SonarScan,
     Odometry,
@@ -791,4 +850,5 @@ MESSAGE_TYPES: tuple[type[Message], ...] = (
     Goal,
     ServiceStatus,
     SimTruth,
+    RobotState,
 )

@@ -33,6 +33,7 @@ from himm.wire.codec import (
 from himm.wire.messages import (
     INT64_MAX,
     INT64_MIN,
+    MAX_COMMAND_AGE_S,
     MAX_TILE_COORDINATE,
     MESSAGE_TYPES,
     SNAPSHOT_CHUNK_BYTES,
@@ -46,6 +47,7 @@ from himm.wire.messages import (
     MessageError,
     Odometry,
     PolarHistogram,
+    RobotState,
     ServiceStatus,
     SimTruth,
     SonarScan,
@@ -179,10 +181,20 @@ def sim_truths(draw: st.DrawFn) -> SimTruth:
     )  # fmt: skip
 
 
+@st.composite
+def robot_states(draw: st.DrawFn) -> RobotState:
+    return RobotState(
+        draw(ids), draw(u64), draw(i64), draw(frames), draw(finite), draw(finite), draw(finite),
+        draw(nonneg), draw(texts), draw(u64), draw(nonneg),
+        draw(st.floats(0.0, MAX_COMMAND_AGE_S)), draw(st.booleans()), draw(st.booleans()), draw(texts),
+    )  # fmt: skip
+
+
 STRATEGIES: dict[type[Message], st.SearchStrategy[Any]] = {
     SonarScan: sonar_scans(),
     Odometry: odometries(),
     SimTruth: sim_truths(),
+    RobotState: robot_states(),
     GridDelta: grids(),
     GridSnapshot: snapshot_chunks(),
     PolarHistogram: histograms(),
@@ -249,6 +261,7 @@ GOAL = Goal("carmel", 1_700_000_000_000_000_000, "map", 5.0, -2.25, 0.3)
 SCAN = SonarScan("carmel", 1, 2, "map", [0, 1], [1.5, math.inf], [3, 4], [0.0, 0.1], [0.0, 0.0], [0.0, 1.0])
 DELTA = GridDelta("carmel", "m1", 3, 4, "map", 0.1, [[1, 2], [3, 4]], [5, 6])
 STATUS = ServiceStatus("carmel", "mapper", 0, "ok", "fine", {"b": 2, "a": 1})
+STATE = RobotState("carmel", 1, 2, "odom", 1.0, 2.0, 0.5, 0.4, "vfh+", 7, 0.5, 0.1, False, False, "")
 
 # ---------------------------------------------------------------- round trips
 
@@ -287,6 +300,7 @@ def test_every_schema_is_registered() -> None:
         "himm.goal",
         "himm.status",
         "himm.sim_truth",
+        "himm.robot_state",
     }
     assert set(SCHEMAS.values()) == set(MESSAGE_TYPES) == set(STRATEGIES)
     assert {cls: cls.VERSION for cls in MESSAGE_TYPES if cls.VERSION != 1} == {GridSnapshot: 2}
@@ -482,6 +496,15 @@ def test_field_errors(field: str, value: Any, fragment: str) -> None:
         (STATUS, "counters", {"": 1}, "counters key: must be 1..64"),
         (STATUS, "counters", {"k" * 65: 1}, "counters key: must be 1..64"),
         (STATUS, "counters", {"a": {"b": 1}}, "counters['a']: must be an integer"),
+        (STATE, "command_age_s", math.inf, "command_age_s: must be finite"),
+        (STATE, "command_age_s", math.nan, "command_age_s: must be finite"),
+        (STATE, "command_age_s", -0.1, "command_age_s: must be >= 0"),
+        (STATE, "command_age_s", MAX_COMMAND_AGE_S + 1, "command_age_s: must be <= 3600"),
+        (STATE, "watchdog_stopped", 1, "watchdog_stopped: must be true or false"),
+        (STATE, "collided", None, "collided: must be true or false"),
+        (STATE, "command_source", "x" * 257, "command_source: must be 0..256"),
+        (STATE, "collision_what", "x" * 257, "collision_what: must be 0..256"),
+        (STATE, "speed_mps", -0.1, "speed_mps: must be >= 0"),
     ],
 )
 def test_more_field_errors(msg: Message, field: str, value: Any, fragment: str) -> None:
@@ -628,7 +651,7 @@ def test_counters_are_read_only_and_sorted() -> None:
     assert STATUS.counters == {"a": 1, "b": 2}
 
 
-@pytest.mark.parametrize("msg", [SCAN, GOAL, DELTA, STATUS])
+@pytest.mark.parametrize("msg", [SCAN, GOAL, DELTA, STATUS, STATE])
 def test_pickle_and_copy(msg: Message) -> None:
     assert pickle.loads(pickle.dumps(msg)) == msg
     assert copy.deepcopy(msg) == msg

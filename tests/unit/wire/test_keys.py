@@ -14,6 +14,7 @@ from himm.wire.keys import (
     ParsedKey,
     alive_key,
     drive_cmd_key,
+    drive_state_key,
     goal_key,
     grid_delta_key,
     grid_snapshot_key,
@@ -35,6 +36,7 @@ ROBOT_KEYS = {
     "grid_snapshot": (grid_snapshot_key, "himm/{}/grid/snapshot"),
     "vfh_histogram": (vfh_histogram_key, "himm/{}/vfh/histogram"),
     "drive_cmd": (drive_cmd_key, "himm/{}/drive/cmd"),
+    "drive_state": (drive_state_key, "himm/{}/drive/state"),
     "goal": (goal_key, "himm/{}/goal"),
 }
 
@@ -145,6 +147,8 @@ def test_fleet_wide_service_keys_parse_to_star() -> None:
         "himm/carmel/teleport",
         "himm/carmel/grid",
         "himm/carmel/grid/snapshots",
+        "himm/carmel/drive",
+        "himm/carmel/drive/states",
         "himm/*/odom",  # wildcard robot: not concrete
         "himm/**/odom",
         "himm//odom",
@@ -179,6 +183,7 @@ def test_topics_table() -> None:
         "goal_active",
         "status",
         "sim_truth",
+        "drive_state",
     }
     classes = {topic.message for topic in TOPICS.values()}  # goal and goal_active share himm.goal
     assert sorted(c.__name__ for c in classes) == sorted(c.__name__ for c in MESSAGE_TYPES)
