@@ -9,6 +9,8 @@ result goes out as a geometry_msgs/Twist on ``ros_cmd_vel_topic``: forward speed
 yaw rate steering toward the commanded heading (:func:`himm.drive.twist.twist_toward`).
 When commands stop, the watchdog's step sends a *zero* Twist (the robot's own base
 controller brakes within its limits) and keeps sending it until commands come back.
+Once a pose has come, a himm :class:`RobotState` (the last pose, command and watchdog)
+goes out at ``state_hz``.
 """
 
 from __future__ import annotations
@@ -20,8 +22,8 @@ from himm.drive.limits import CommandLimiter, DriveLimits
 from himm.drive.twist import TwistLimits, twist_toward
 from himm.export.ros import quaternion_yaw, time_ns
 from himm.wire import keys
-from himm.wire.messages import Odometry
-from himm_services.drive_gateway.commands import report_trips, take_commands
+from himm.wire.messages import Odometry, RobotState
+from himm_services.drive_gateway.commands import Every, LastCommand, report_trips, state_of, take_commands
 from himm_services.drive_gateway.service import DriveSettings
 from himm_services.ros2 import qos
 from himm_services.ros2.convert import RosTypes
@@ -69,6 +71,11 @@ def serve_ros2(settings: DriveSettings, runtime: Runtime) -> None:
         bus.subscribe(keys.drive_cmd_key(robot), "drive_cmd", commands)
         bus.liveliness_token(robot)
         odom_pub = bus.publisher(keys.odom_key(robot), Odometry, Flow.POSE)
+        state_pub = bus.publisher(keys.drive_state_key(robot), RobotState, Flow.POSE)
+        last_command = LastCommand()
+        last_odom: Odometry | None = None
+        state_timer = Every(1.0 / settings.state_hz)
+        state_seq = 0
         publish_status = bus.status_publisher(robot)
         period = 1.0 / settings.rate_hz
         next_tick = time.monotonic()
@@ -76,7 +83,7 @@ def serve_ros2(settings: DriveSettings, runtime: Runtime) -> None:
         seq = trips = 0
         while not runtime.stopping.is_set():
             now = time.monotonic()
-            take_commands(commands, bus, robot, limiter, now)
+            take_commands(commands, bus, robot, limiter, now, last_command)
             try:
                 samples = odom_reader.take(N=64)
             except Exception:  # noqa: BLE001 - a malformed sample from the DDS side
@@ -87,7 +94,7 @@ def serve_ros2(settings: DriveSettings, runtime: Runtime) -> None:
                 if odom is None:
                     bus.counters.add("malformed_ros_odometry")
                     continue
-                seq, yaw = seq + 1, odom.yaw_rad
+                seq, yaw, last_odom = seq + 1, odom.yaw_rad, odom
                 odom_pub.put(odom)
             if now >= next_tick:
                 speed, heading = limiter.step(now, period)
@@ -102,6 +109,9 @@ def serve_ros2(settings: DriveSettings, runtime: Runtime) -> None:
                 )
                 trips = report_trips(limiter, bus, trips)
                 next_tick = max(next_tick + period, now)
+            if last_odom is not None and state_timer.due(now):  # a state needs a pose
+                state_seq += 1
+                state_pub.put(state_of(last_odom, state_seq, last_command, limiter, now))
             if runtime.status_due(settings.status_period_s):
                 publish_status(
                     "ok" if seq else "degraded", "driving" if seq else "no odometry from the robot yet"

@@ -2,7 +2,8 @@
 
 One robot per gateway (the first of HIMM_ROBOTS). Every 20 ms the limiter's output
 (speed cap, acceleration and braking limits, 300 ms watchdog) goes to the controller
-as ``$DRV``; each ``$ODO`` line becomes an :class:`Odometry` message.
+as ``$DRV``; each ``$ODO`` line becomes an :class:`Odometry` message. Once a pose has
+come, a :class:`RobotState` (the last pose, command and watchdog) goes out at ``state_hz``.
 """
 
 from __future__ import annotations
@@ -12,9 +13,9 @@ import time
 
 from himm.drive.limits import CommandLimiter, DriveLimits
 from himm.wire import keys
-from himm.wire.messages import Odometry
+from himm.wire.messages import Odometry, RobotState
 from himm.wire.serial import ClockMapper, DriveSetpoint, OdometrySample
-from himm_services.drive_gateway.commands import report_trips, take_commands
+from himm_services.drive_gateway.commands import Every, LastCommand, report_trips, state_of, take_commands
 from himm_services.drive_gateway.service import DriveSettings
 from himm_services.runtime.bus import Bus, Flow, Inbound, Inbox
 from himm_services.runtime.process import Runtime
@@ -29,6 +30,7 @@ def serve_serial(settings: DriveSettings, runtime: Runtime) -> None:
         bus.subscribe(keys.drive_cmd_key(robot), "drive_cmd", commands)
         bus.liveliness_token(robot)
         odom_pub = bus.publisher(keys.odom_key(robot), Odometry, Flow.POSE)
+        state_pub = bus.publisher(keys.drive_state_key(robot), RobotState, Flow.POSE)
         publish_status = bus.status_publisher(robot)
         limiter = CommandLimiter(
             DriveLimits(
@@ -42,10 +44,14 @@ def serve_serial(settings: DriveSettings, runtime: Runtime) -> None:
         last_t: float | None = None
         seq = 0
         trips = 0
+        last_command = LastCommand()
+        last_odom: Odometry | None = None
+        state_timer = Every(1.0 / settings.state_hz)
+        state_seq = 0
         try:
             while not runtime.stopping.is_set():
                 now = time.monotonic()
-                take_commands(commands, bus, robot, limiter, now)
+                take_commands(commands, bus, robot, limiter, now, last_command)
                 while (item := link.inbox.take(timeout=0)) is not None:
                     sentence, arrived = item
                     if not isinstance(sentence, OdometrySample):
@@ -60,24 +66,26 @@ def serve_serial(settings: DriveSettings, runtime: Runtime) -> None:
                     )
                     last_yaw, last_t = yaw, t
                     seq += 1
-                    odom_pub.put(
-                        Odometry(
-                            robot_id=robot,
-                            seq=seq,
-                            stamp_ns=round(t * 1e9),
-                            frame_id="odom",
-                            x_m=sentence.x_mm / 1000.0,
-                            y_m=sentence.y_mm / 1000.0,
-                            yaw_rad=yaw,
-                            speed_mps=sentence.speed_mm_s / 1000.0,
-                            yaw_rate_radps=rate,
-                        )
+                    last_odom = Odometry(
+                        robot_id=robot,
+                        seq=seq,
+                        stamp_ns=round(t * 1e9),
+                        frame_id="odom",
+                        x_m=sentence.x_mm / 1000.0,
+                        y_m=sentence.y_mm / 1000.0,
+                        yaw_rad=yaw,
+                        speed_mps=sentence.speed_mm_s / 1000.0,
+                        yaw_rate_radps=rate,
                     )
+                    odom_pub.put(last_odom)
                 if now >= next_tick:
                     speed, heading = limiter.step(now, period)
                     link.send(DriveSetpoint(round(speed * 1000), round(heading * 1000)))
                     trips = report_trips(limiter, bus, trips)
                     next_tick = max(next_tick + period, now)
+                if last_odom is not None and state_timer.due(now):  # a state needs a pose
+                    state_seq += 1
+                    state_pub.put(state_of(last_odom, state_seq, last_command, limiter, now))
                 if runtime.status_due(settings.status_period_s):
                     publish_status(
                         "ok" if seq else "degraded", "driving" if seq else "no odometry from the drive yet"

@@ -3,7 +3,11 @@
 Commands from ``himm/{robot}/drive/cmd`` go through a :class:`CommandLimiter` (speed
 cap, acceleration and braking limits, a 300 ms watchdog that stops the robot when
 commands stop) to the drive; the drive and its watchdog step at 50 Hz; odometry
-(and the simulator's truth) is published at 25 Hz by default (at least 20).
+(and the simulator's truth) is published at 25 Hz by default (at least 20). Every
+backend also publishes a :class:`~himm.wire.messages.RobotState` on
+``himm/{robot}/drive/state`` at ``state_hz`` (5 Hz by default): pose, speed, the last
+command applied and its age, whether the watchdog holds the robot stopped, a collision
+(the simulator's); fleet views read it instead of the control-loop topics.
 
 Backends:
 
@@ -35,6 +39,9 @@ class DriveSettings(RosLinkSettings):
     seed: int = Field(0, ge=0, description="sim backend: simulation seed")
     rate_hz: float = Field(50.0, ge=20.0, le=1000.0, description="drive and watchdog rate [Hz]")
     publish_hz: float = Field(25.0, ge=20.0, le=1000.0, description="odometry and truth rate [Hz]")
+    state_hz: float = Field(
+        5.0, ge=0.5, le=50.0, description="robot state summary rate (drive/state, for fleet views) [Hz]"
+    )
     watchdog_s: float = Field(0.30, gt=0, description="stop when no command for this long [s]")
     max_speed_mps: float = Field(0.78, gt=0, description="speed cap [m/s]")
     max_accel_mps2: float = Field(0.5, gt=0, description="acceleration limit [m/s^2]")

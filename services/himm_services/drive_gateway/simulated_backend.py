@@ -9,7 +9,8 @@ from himm.drive.limits import CommandLimiter, DriveLimits
 from himm.simulation.course_files import load_course
 from himm.simulation.simulator import Simulation
 from himm.wire import keys
-from himm.wire.messages import DriveCommand, Odometry, SimTruth
+from himm.wire.messages import DriveCommand, Odometry, RobotState, SimTruth
+from himm_services.drive_gateway.commands import Every, LastCommand, robot_state
 from himm_services.drive_gateway.service import DriveSettings
 from himm_services.runtime.bus import Bus, Flow, Inbound, Inbox
 from himm_services.runtime.process import LogLimiter, Runtime
@@ -33,6 +34,9 @@ class SimDrive:
         )
         self.odom_pub = bus.publisher(keys.odom_key(robot), Odometry, Flow.POSE)
         self.truth_pub = bus.publisher(keys.sim_truth_key(robot), SimTruth, Flow.POSE)
+        self.state_pub = bus.publisher(keys.drive_state_key(robot), RobotState, Flow.POSE)
+        self.last_command = LastCommand()
+        self.state_seq = 0
         self.started_ns = started_ns
         self.seq = 0
         self.last_yaw = course.start.yaw
@@ -44,6 +48,7 @@ class SimDrive:
         # Stamped on the simulation clock, which the watchdog measures in: it advances
         # in fixed steps, so a late wake-up of this loop cannot stretch the 300 ms.
         self.limiter.command(cmd.speed_mps, cmd.heading_rad, self.sim.time)
+        self.last_command.take(cmd, self.sim.time)
 
     def step(self, dt: float, stamp_ns: int, publish: bool) -> None:
         """Advance the simulated drive one fixed step of ``dt`` [s]."""
@@ -98,6 +103,27 @@ class SimDrive:
             )
         )
 
+    def state(self, stamp_ns: int) -> RobotState:
+        """The robot's state now: the odometry's pose, the last command (aged on the
+        simulation clock, as the watchdog is), the simulator's collision."""
+        odom, c = self.sim.odometry, self.sim.collision
+        self.state_seq += 1
+        return robot_state(
+            self.robot,
+            self.state_seq,
+            stamp_ns,
+            (odom.x, odom.y, odom.yaw),
+            self.sim.speed,
+            "odom",
+            self.last_command,
+            self.limiter,
+            self.sim.time,
+            collision_what=c.what if c else None,
+        )
+
+    def publish_state(self, stamp_ns: int) -> None:
+        self.state_pub.put(self.state(stamp_ns))
+
 
 def serve_sim(settings: DriveSettings, runtime: Runtime) -> None:
     """Every robot of ``settings.robots`` simulated on the course, paced to the wall clock."""
@@ -112,6 +138,7 @@ def serve_sim(settings: DriveSettings, runtime: Runtime) -> None:
         period = 1.0 / settings.rate_hz
         publish_period = 1.0 / settings.publish_hz
         next_publish = time.monotonic()
+        state_timer = Every(1.0 / settings.state_hz)
         next_tick = time.monotonic()
         trips_logged = dict.fromkeys(drives, 0)
         stops_logged = dict.fromkeys(drives, 0)
@@ -133,8 +160,11 @@ def serve_sim(settings: DriveSettings, runtime: Runtime) -> None:
                 publish = now >= next_publish
                 if publish:
                     next_publish = max(next_publish + publish_period, now - publish_period)
+                publish_state = state_timer.due(now)
                 for robot, drive in drives.items():
                     drive.step(dt, stamp, publish)
+                    if publish_state:
+                        drive.publish_state(stamp)
                     if drive.limiter.trips != trips_logged[robot]:
                         trips_logged[robot] = drive.limiter.trips
                         after_ms = round((drive.limiter.last_trip_after or 0.0) * 1000)

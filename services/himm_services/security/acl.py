@@ -9,7 +9,7 @@ queryable and reply, declare a liveliness token) comes from its role:
 role               writes
 =================  ===========================================================
 sonar-gateway      ``sonar/scan``
-drive-gateway      ``odom``, ``sim/truth``
+drive-gateway      ``odom``, ``sim/truth``, ``drive/state``
 mapper             ``grid/delta``; the ``grid/snapshot`` queryable and replies
 planner            ``drive/cmd``, ``vfh/histogram``, ``goal/active``
 archive            ``goal`` (its REST writes)
@@ -66,7 +66,7 @@ REPLAY_TOPICS = ("sonar_scan", "odometry", "sim_truth", "grid_delta", "vfh_histo
 
 ROLES: dict[str, Role] = {
     "sonar-gateway": Role(puts=("sonar_scan",), service="sonar-gateway"),
-    "drive-gateway": Role(puts=("odometry", "sim_truth"), service="drive-gateway"),
+    "drive-gateway": Role(puts=("odometry", "sim_truth", "drive_state"), service="drive-gateway"),
     "mapper": Role(puts=("grid_delta",), queryables=("grid_snapshot",), service="mapper"),
     "planner": Role(puts=("drive_cmd", "vfh_histogram", "goal_active"), service="planner"),
     "archive": Role(puts=("goal",), service="archive"),

@@ -36,6 +36,8 @@ def test_each_service_writes_exactly_its_own_topics() -> None:
     assert mapper["reply"] == {keys.grid_snapshot_key("r1"), keys.grid_snapshot_key("r2")}
     assert writes_of(acl, "sonar-gateway")["put"] >= {keys.sonar_scan_key("r1"), keys.sonar_scan_key("r2")}
     assert keys.sim_truth_key("r1") in writes_of(acl, "drive-gateway")["put"]
+    assert keys.drive_state_key("r2") in writes_of(acl, "drive-gateway")["put"]
+    assert not any("drive/state" in k for k in planner["put"] | mapper["put"])  # the gateway's word only
     assert writes_of(acl, "archive")["put"] >= {keys.goal_key("*")}
     assert writes_of(acl, "operator") == {"put": {keys.goal_key("*")}}
     assert writes_of(acl, "monitor") == {}  # read-only
@@ -71,3 +73,12 @@ def test_zenoh_accepts_the_generated_section() -> None:
     conf = zenoh.Config()
     conf.insert_json5("access_control", json.dumps(access_control(stack_identities(["r1"]))))
     assert set(ROLES) >= {"monitor", "operator", "replay"}
+
+
+def test_a_robots_router_relays_its_drive_gateways_state_for_that_robot_only() -> None:
+    router = Identity("robot-router.r7", "robot-router", ("r7",))
+    puts = {k for r in write_rules(router) if "put" in r["messages"] for k in r["key_exprs"]}
+    assert keys.drive_state_key("r7") in puts and keys.odom_key("r7") in puts
+    assert keys.drive_state_key("r1") not in puts and keys.drive_state_key("*") not in puts
+    fleet = Identity("fleet-router", "fleet-router")
+    assert not any("drive/state" in k for r in write_rules(fleet) for k in r["key_exprs"])
