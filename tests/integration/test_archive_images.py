@@ -22,7 +22,7 @@ from himm.export.picture import GOAL_RGB, PATH_RGB, ROBOT_RGB, Overlay
 from himm.export.raster import UNKNOWN_RGB, MapRaster
 from himm.mapping.grid import HistogramGrid
 from himm.mapping.snapshots import snapshot_of
-from himm.wire.messages import Goal, Odometry
+from himm.wire.messages import Goal, RobotState
 from himm_services.archive.api import create_app
 from himm_services.archive.fleet import FleetBoard
 from himm_services.archive.replicas import ArchiveCore, ReplicaRegistry
@@ -179,20 +179,23 @@ def test_live_pictures_show_the_robot_where_its_pose_is(served: Served) -> None:
     assert legend.shape[0] > 400 and (legend[400:] == ROBOT_RGB).all(axis=2).any()  # "robot" swatch
 
 
-def test_the_fleet_boards_odometry_and_goal_are_drawn_by_default(tmp_path: Path) -> None:
+def test_the_fleet_boards_robot_state_and_goal_are_drawn_by_default(tmp_path: Path) -> None:
     board = FleetBoard()
     served = Served(tmp_path, fleet=board)
     try:
         bare = served.http.get("/robots/r2/map/live/image.png?scale=4")
-        assert bare.status_code == 200  # no odometry yet: the grid alone
+        assert bare.status_code == 200  # no robot state yet: the grid alone
         assert (
             not (np.asarray(Image.open(io.BytesIO(bare.content)).convert("RGB")) == ROBOT_RGB)
             .all(axis=2)
             .any()
         )
-        for i in range(30):  # drives along +x at y = 2 m, odometry in "odom" (= "map" in himm)
-            board.on_odometry(
-                Odometry("r2", i, i, "odom", 1.0 + 0.1 * i, 2.0, 0.0, 0.5, 0.0), time.monotonic()
+        for i in range(30):  # drives along +x at y = 2 m, poses in "odom" (= "map" in himm)
+            board.on_robot_state(
+                RobotState(
+                    "r2", i, i, "odom", 1.0 + 0.1 * i, 2.0, 0.0, 0.5, "vfh+", i, 0.5, 0.1, False, False, ""
+                ),
+                time.monotonic(),
             )
         board.on_goal(Goal("r2", 1, "map", 8.0, 8.0, 0.3), time.monotonic())
         shown = served.http.get("/robots/r2/map/live/image.png?scale=4")

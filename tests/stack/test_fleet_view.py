@@ -59,7 +59,7 @@ def test_robots_carry_pose_speed_goal_path_and_drive_state(stack) -> None:
     assert driving, (robot(api), supervisor.events)
     truth = probe.latest_truth()
     assert truth is not None and driving["pose"]["frame_id"] == "odom"
-    # The archive thins odometry to 10 Hz: its pose is within 0.78 m/s * 0.5 s of the truth.
+    # The archive's pose is the robot state's (5 Hz): within 0.78 m/s * 0.5 s of the truth.
     assert math.dist((driving["pose"]["x_m"], driving["pose"]["y_m"]), (truth.x_m, truth.y_m)) < 0.5
     assert len(driving["path"]) >= 1 and driving["last_seen"]
 

@@ -2,11 +2,13 @@
 service's counters, from the bus messages the archive watches.
 
 Pure: the :class:`FleetBoard` takes decoded messages and the caller's clock (seconds on
-a monotonic clock) and holds, per robot, its pose and speed (odometry), its recent path,
-its goal (``himm/{robot}/goal``), the last drive command (its source says what the
-planner did: a planner's name while driving, "arrived", "waiting", "stale"), the goal the
-planner announces it drives to (``goal/active``), whether the
-simulator saw a collision, and the last status of every service. From those,
+a monotonic clock) and holds, per robot, what its drive gateway's robot state
+(``himm/{robot}/drive/state``, 5 Hz) says: pose and speed, the last drive command (its
+source says what the planner did: a planner's name while driving, "arrived",
+"waiting", "stale"), whether the gateway's watchdog holds the robot stopped, a
+collision (the simulator's); its recent path (from those poses); its goal
+(``himm/{robot}/goal``) and the goal the planner announces it drives to
+(``goal/active``); and the last status of every service. From those,
 :meth:`FleetBoard.drive_state` says what the robot's drive is doing. The bus side
 (``fleet_worker``) feeds it; the REST API reads copies. Every table is bounded: a forged
 robot id or service name costs at most one entry, and past the bounds new ones are
@@ -21,15 +23,15 @@ from collections import deque
 from dataclasses import dataclass, field
 from typing import Literal
 
-from himm.wire.messages import DriveCommand, Goal, Odometry, ServiceStatus, SimTruth
+from himm.wire.messages import MAX_COMMAND_AGE_S, Goal, RobotState, ServiceStatus
 
 DriveState = Literal["driving", "arrived", "collided", "watchdog_stop", "stopped", "no_data"]
 
-#: Odometry older than this [s] means the board has no data on the robot's drive.
-ODOMETRY_STALE_S = 2.0
-#: No drive command for this long [s] (the drive gateway's watchdog is 0.3 s, plus the
-#: bus's latency) means the watchdog has stopped the robot.
-COMMAND_STALE_S = 0.5
+#: A robot state older than this [s] (ten of the gateway's 5 Hz states missed) means
+#: the board has no data on the robot's drive.
+STATE_STALE_S = 2.0
+#: The same, by its former name (when the board read odometry).
+ODOMETRY_STALE_S = STATE_STALE_S
 #: The robot stands below this speed [m/s].
 STANDING_MPS = 0.05
 #: Path points are at least this far apart [m] ...
@@ -43,8 +45,9 @@ MAX_STATUSES = 4096
 
 @dataclass(frozen=True)
 class Pose:
-    """A robot's pose in its map frame (REP-103: x forward/east, yaw counter-clockwise
-    from +x) [m, m, rad], with the odometry's stamp [ns since the epoch]."""
+    """A robot's pose in ``frame_id`` (the odometry's, normally "odom"; REP-103/105: x
+    forward/east, yaw counter-clockwise from +x) [m, m, rad], with the robot state's
+    stamp [ns since the epoch]."""
 
     x_m: float
     y_m: float
@@ -95,14 +98,15 @@ class RobotFleetView:
 class _Robot:
     pose: Pose | None = None
     speed_mps: float | None = None
-    odometry_s: float | None = None
+    state_s: float | None = None  # when the last robot state came [s]
     goal: GoalView | None = None  # the last goal asked for ...
     goal_s: float = -math.inf  # ... and when it came [s]
     active_goal: GoalView | None = None  # the one the planner says it drives to ...
     active_goal_s: float = -math.inf  # ... and when it said so [s]
-    command_source: str | None = None
+    command_source: str = ""  # the last drive command the gateway applied ...
     command_speed: float = 0.0
-    command_s: float | None = None
+    command_age_s: float = MAX_COMMAND_AGE_S  # ... its age when the state was sent [s]
+    watchdog_stopped: bool = True
     collided_what: str | None = None
     path: deque[tuple[float, float]] = field(default_factory=lambda: deque(maxlen=PATH_POINTS))
     last_s: float | None = None
@@ -134,15 +138,21 @@ class FleetBoard:
             entry = self._robots[robot_id] = _Robot()
         return entry
 
-    def on_odometry(self, odom: Odometry, now_s: float) -> None:
-        """A pose [m, rad] and speed [m/s]; the path grows by a point per 5 cm moved."""
+    def on_robot_state(self, state: RobotState, now_s: float) -> None:
+        """The drive gateway's summary: pose [m, rad] and speed [m/s], the last command,
+        the watchdog and any collision; the path grows by a point per 5 cm moved."""
         with self._lock:
-            if (entry := self._entry(odom.robot_id)) is None:
+            if (entry := self._entry(state.robot_id)) is None:
                 return
-            entry.pose = Pose(odom.x_m, odom.y_m, odom.yaw_rad, odom.frame_id, odom.stamp_ns)
-            entry.speed_mps = odom.speed_mps
-            entry.odometry_s = entry.last_s = now_s
-            point = (odom.x_m, odom.y_m)
+            entry.pose = Pose(state.x_m, state.y_m, state.yaw_rad, state.frame_id, state.stamp_ns)
+            entry.speed_mps = state.speed_mps
+            entry.state_s = entry.last_s = now_s
+            entry.command_source = state.command_source
+            entry.command_speed = state.command_speed_mps
+            entry.command_age_s = state.command_age_s
+            entry.watchdog_stopped = state.watchdog_stopped
+            entry.collided_what = (state.collision_what or "something") if state.collided else None
+            point = (state.x_m, state.y_m)
             if not entry.path or math.dist(entry.path[-1], point) >= PATH_SPACING_M:
                 entry.path.append(point)
 
@@ -160,21 +170,6 @@ class FleetBoard:
                 return
             entry.active_goal = GoalView(goal.x_m, goal.y_m, goal.tolerance_m, goal.frame_id, goal.stamp_ns)
             entry.active_goal_s = now_s
-
-    def on_drive_command(self, command: DriveCommand, now_s: float) -> None:
-        with self._lock:
-            if (entry := self._entry(command.robot_id)) is None:
-                return
-            entry.command_source = command.source
-            entry.command_speed = command.speed_mps
-            entry.command_s = now_s
-
-    def on_sim_truth(self, truth: SimTruth, now_s: float) -> None:
-        """The simulator's word on a collision (a real drive reports none)."""
-        with self._lock:
-            if (entry := self._entry(truth.robot_id)) is None:
-                return
-            entry.collided_what = (truth.collision_what or "something") if truth.collided else None
 
     def on_status(self, status: ServiceStatus, now_s: float) -> None:
         key = (status.service, status.robot_id)
@@ -222,21 +217,20 @@ class FleetBoard:
 
 
 def drive_state(entry: _Robot, now_s: float) -> tuple[DriveState, str]:
-    """What the robot's drive does, and why, from what the board last heard [s]."""
-    if entry.odometry_s is None or now_s - entry.odometry_s > ODOMETRY_STALE_S:
-        age = "never" if entry.odometry_s is None else f"{now_s - entry.odometry_s:.1f} s ago"
-        return "no_data", f"last odometry: {age}"
+    """What the robot's drive does, and why, from the last robot state the board heard [s]."""
+    if entry.state_s is None or now_s - entry.state_s > STATE_STALE_S:
+        age = "never" if entry.state_s is None else f"{now_s - entry.state_s:.1f} s ago"
+        return "no_data", f"last robot state: {age}"
     if entry.collided_what is not None:
         return "collided", f"collided with {entry.collided_what}"
     moving = (entry.speed_mps or 0.0) >= STANDING_MPS
-    if entry.command_s is None or now_s - entry.command_s > COMMAND_STALE_S:
-        why = (
-            "no drive command yet"
-            if entry.command_s is None
-            else (f"no drive command for {now_s - entry.command_s:.1f} s")
-        )
+    source = entry.command_source
+    if entry.watchdog_stopped:
+        if entry.command_age_s >= MAX_COMMAND_AGE_S and not source:
+            why = "no drive command yet"
+        else:
+            why = f"no drive command for {entry.command_age_s + (now_s - entry.state_s):.1f} s"
         return "watchdog_stop", why + (", braking" if moving else "")
-    source = entry.command_source or ""
     if source == "arrived":
         return "arrived", "at the goal"
     if moving or entry.command_speed > 0:

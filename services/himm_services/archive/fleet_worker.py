@@ -1,11 +1,13 @@
 """:class:`FleetWorker`: the bus side of the fleet board, on a thread and inbox of its own
-so that a robot's 50 Hz odometry never queues behind (or ahead of) the map's deltas.
+so that the robots' states never queue behind (or ahead of) the map's deltas.
 
-It subscribes to every robot's odometry, drive commands and simulator truth (thinned to
-:data:`POSE_RATE_HZ` per robot before they are copied), goals and every service's status;
-decodes them (malformed ones are dropped and counted, ``malformed_<topic>``); drops and
-counts (``fleet_key_mismatch``) a message whose robot or service is not the one its key
-names; and hands the rest to the :class:`~himm_services.archive.fleet.FleetBoard`.
+It subscribes to every robot's robot state (``drive/state``: the drive gateway's 5 Hz
+summary of pose, speed, last command, watchdog and collision; the archive no longer
+takes the 25 Hz odometry, the drive commands or the simulator's truth), goals and every
+service's status; decodes them (malformed ones are dropped and counted,
+``malformed_<topic>``); drops and counts (``fleet_key_mismatch``) a message whose robot
+or service is not the one its key names; and hands the rest to the
+:class:`~himm_services.archive.fleet.FleetBoard`.
 """
 
 from __future__ import annotations
@@ -15,22 +17,18 @@ import threading
 import time
 
 from himm.wire import keys
-from himm.wire.messages import ALL_ROBOTS, DriveCommand, Goal, Message, Odometry, ServiceStatus, SimTruth
+from himm.wire.messages import ALL_ROBOTS, Goal, Message, RobotState, ServiceStatus
 from himm_services.archive.fleet import FleetBoard
 from himm_services.runtime.bus import Bus, Inbound, Inbox
 
 log = logging.getLogger("himm.archive")
 
-#: Poses, commands and the simulator's truth are taken at most this often per robot [Hz].
-POSE_RATE_HZ = 10.0
-_TOPICS: dict[str, tuple[str, type[Message], bool]] = {
-    # topic tag: (key of every robot, message class, thinned)
-    "odometry": (keys.odom_key(ALL_ROBOTS), Odometry, True),
-    "drive_cmd": (keys.drive_cmd_key(ALL_ROBOTS), DriveCommand, True),
-    "sim_truth": (keys.sim_truth_key(ALL_ROBOTS), SimTruth, True),
-    "goal": (keys.goal_key(ALL_ROBOTS), Goal, False),
-    "goal_active": (keys.goal_active_key(ALL_ROBOTS), Goal, False),
-    "status": (keys.status_key(ALL_ROBOTS, "*"), ServiceStatus, False),
+_TOPICS: dict[str, tuple[str, type[Message]]] = {
+    # topic tag: (key of every robot, message class)
+    "drive_state": (keys.drive_state_key(ALL_ROBOTS), RobotState),
+    "goal": (keys.goal_key(ALL_ROBOTS), Goal),
+    "goal_active": (keys.goal_active_key(ALL_ROBOTS), Goal),
+    "status": (keys.status_key(ALL_ROBOTS, "*"), ServiceStatus),
 }
 
 
@@ -45,8 +43,8 @@ class FleetWorker:
         self._thread: threading.Thread | None = None
 
     def start(self) -> None:
-        for tag, (key, _, thinned) in _TOPICS.items():
-            self.bus.subscribe(key, tag, self.inbox, min_interval_s=1.0 / POSE_RATE_HZ if thinned else 0.0)
+        for tag, (key, _) in _TOPICS.items():
+            self.bus.subscribe(key, tag, self.inbox)
         self._thread = threading.Thread(target=self._run, name="archive-fleet", daemon=True)
         self._thread.start()
 
@@ -83,12 +81,8 @@ class FleetWorker:
             self.bus.counters.add("fleet_key_mismatch")
             return
         board = self.board
-        if isinstance(message, Odometry):
-            board.on_odometry(message, now_s)
-        elif isinstance(message, DriveCommand):
-            board.on_drive_command(message, now_s)
-        elif isinstance(message, SimTruth):
-            board.on_sim_truth(message, now_s)
+        if isinstance(message, RobotState):
+            board.on_robot_state(message, now_s)
         elif isinstance(message, Goal) and item.topic == "goal_active":
             board.on_active_goal(message, now_s)
         elif isinstance(message, Goal):

@@ -3,7 +3,8 @@ archive's fleet board (:mod:`himm_services.archive.fleet`), as a
 :class:`himm.export.picture.Overlay`.
 
 Frames: himm maps in the odometry frame (it does not localise: ``map`` -> ``odom`` is the
-identity, REP-105), so odometry poses and goals are drawn on the grid as they are.
+identity, REP-105), so the robot states' poses (the odometry's, frame ``odom``) and the
+goals are drawn on the grid as they are.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ def fleet_overlays(
     fleet: FleetBoard, clock: Callable[[], float] = time.monotonic
 ) -> Callable[[str], Overlay | None]:
     """A function giving the robot's overlay from ``fleet`` (None before its first
-    odometry); ``clock`` is the board's (monotonic seconds)."""
+    robot state); ``clock`` is the board's (monotonic seconds)."""
 
     def overlay(robot_id: str) -> Overlay | None:
         view = fleet.robot(robot_id, clock())
