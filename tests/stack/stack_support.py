@@ -15,7 +15,7 @@ from pathlib import Path
 
 from conftest import free_port
 from himm.wire import keys
-from himm.wire.messages import DriveCommand, ServiceStatus, SimTruth
+from himm.wire.messages import DriveCommand, RobotState, ServiceStatus, SimTruth
 from himm_services.runtime.settings import HimmSettings
 from himm_services.tools.chaos.faults import writers
 from himm_services.tools.stack import StackConfig
@@ -78,7 +78,7 @@ def client_settings(config: StackConfig, identity: str = "monitor") -> HimmSetti
 
 @dataclass
 class Probe:
-    """Subscribes to truth, commands and statuses; keeps them with arrival times.
+    """Subscribes to truth, commands, robot states and statuses; keeps them with arrival times.
 
     Give it the stack's config (it joins as the read-only monitor when the stack is
     secure) or a plain endpoint of an insecure bus."""
@@ -86,6 +86,7 @@ class Probe:
     endpoint: str | StackConfig
     truths: list[tuple[float, SimTruth]] = field(default_factory=list)
     commands: list[tuple[float, DriveCommand]] = field(default_factory=list)
+    states: list[tuple[float, RobotState]] = field(default_factory=list)
     statuses: dict[tuple[str, str], ServiceStatus] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -98,6 +99,7 @@ class Probe:
         self.bus = self._watcher.bus
         self._watcher.on(keys.sim_truth_key("*"), "sim_truth", SimTruth, self._on_truth)
         self._watcher.on(keys.drive_cmd_key("*"), "drive_cmd", DriveCommand, self._on_command)
+        self._watcher.on(keys.drive_state_key("*"), "drive_state", RobotState, self._on_state)
         self._watcher.on("himm/*/status/*", "status", ServiceStatus, self._on_status)
 
     def _on_truth(self, now: float, truth: SimTruth) -> None:
@@ -105,6 +107,9 @@ class Probe:
 
     def _on_command(self, now: float, command: DriveCommand) -> None:
         self.commands.append((now, command))
+
+    def _on_state(self, now: float, state: RobotState) -> None:
+        self.states.append((now, state))
 
     def _on_status(self, now: float, status: ServiceStatus) -> None:
         self.statuses[(status.robot_id, status.service)] = status

@@ -129,3 +129,8 @@ def test_metrics_expose_every_services_counters(stack) -> None:
     assert until(lambda: scrape().get("himm_received_sonar_scan", {}).get(("mapper", "r1"), 0) > 0, 30)
     assert metrics["himm_received_odometry"][("planner", "r1")] > 0
     assert until(lambda: all(scrape()["himm_service_up"].get(k) == 1.0 for k in want), 30), scrape()
+    # The archive's fleet board reads the drive gateway's robot states, not the control loop's topics.
+    assert until(lambda: scrape().get("himm_received_drive_state", {}).get(("archive", "*"), 0) > 0, 30)
+    final = scrape()
+    for topic in ("odometry", "drive_cmd", "sim_truth"):
+        assert ("archive", "*") not in final.get(f"himm_received_{topic}", {}), topic

@@ -138,6 +138,11 @@ def test_serial_gateways_drive_the_robot_with_the_stack(tmp_path) -> None:
             f"{supervisor.events}"
         )
         assert controllers.moving_setpoints > 0 and controllers.sim.collision is None
+        # The serial drive gateway sums its robot up on drive/state too (5 Hz, odometry's pose).
+        assert probe.wait_for(lambda: any(s.command_seq > 0 for _, s in probe.states), 10), probe.states[-3:]
+        state = next(s for _, s in reversed(probe.states) if s.command_seq > 0)
+        assert state.robot_id == "r1" and state.frame_id == "odom" and state.command_source
+        assert not state.collided and state.command_age_s < 1.0
         assert probe.wait_for(lambda: probe.counter("mapper", "readings_applied") > 24 * 10, 10)
         assert probe.wait_for(
             lambda: (
