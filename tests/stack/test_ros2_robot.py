@@ -76,3 +76,8 @@ def test_a_killed_planner_sends_a_zero_twist_within_300_ms(stack) -> None:
     assert zero - last_command <= 0.300 + TRANSPORT_S, zero - last_command
     assert probe.wait_for(lambda: 0 < probe.counter("drive-gateway", "watchdog_last_trip_ms") <= 300, 5)
     assert probe.wait_for(lambda: robot.sim.speed < 0.05, 5)
+    # The gateway's robot state says so too: its watchdog holds the robot, the command ages.
+    assert probe.wait_for(lambda: bool(probe.states) and probe.states[-1][1].watchdog_stopped, 5)
+    stopped = probe.states[-1][1]
+    assert stopped.frame_id == "odom" and stopped.command_seq > 0 and stopped.command_age_s > 0.3
+    assert any(not s.watchdog_stopped and s.command_source for t, s in probe.states if t <= killed)

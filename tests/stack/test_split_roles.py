@@ -197,6 +197,12 @@ def test_a_robot_without_the_fleet_keeps_going_and_the_archive_catches_up(split)
 
     with httpx.Client(base_url=stack.api, timeout=10) as c:
         assert probe.wait_for(lambda: moving_since(probe, 0), 60, stack.fleet), "the robot never started"
+        # The drive gateway's robot states cross the robot's router (its ACL relays them)
+        # to the fleet's archive, whose board shows the robot under way.
+        assert probe.wait_for(lambda: bool(probe.states), 10), "no robot state reached the fleet"
+        assert probe.wait_for(
+            lambda: c.get("/robots/r1").json().get("drive", {}).get("state") == "driving", 30
+        ), c.get("/robots/r1").json()
         assert probe.wait_for(lambda: len(versions(c)) >= 1, 60, stack.fleet), "nothing archived"
         # Past the start (its snapshot, its first cycles on a loaded machine): under way.
         start = load_course(COURSE).start
