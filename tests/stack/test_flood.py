@@ -37,6 +37,10 @@ def test_rss_is_back_within_50_mb_after_100k_malformed_messages(tmp_path) -> Non
         for bus in buses.values():
             bus.close()
         assert probe.wait_for(lambda: probe.counter("mapper", "malformed_sonar_scan") > 100, 30, supervisor)
+        # The archive's fleet board drops the garbage on drive/state, counted.
+        assert probe.wait_for(
+            lambda: probe.counter("archive", "malformed_drive_state", robot="*") > 100, 30, supervisor
+        )
         time.sleep(5.0)  # the inboxes drain
         after = rss_mb(supervisor)
         growth = {name: round(after[name] - before[name], 1) for name in before}

@@ -45,6 +45,7 @@ def writers(robot: str) -> dict[str, str]:
         keys.goal_key(robot): "operator",
         keys.status_key(robot, "mapper"): "mapper",
         keys.sim_truth_key(robot): "drive-gateway",
+        keys.drive_state_key(robot): "drive-gateway",
     }
 
 
