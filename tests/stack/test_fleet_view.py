@@ -59,7 +59,7 @@ def test_robots_carry_pose_speed_goal_path_and_drive_state(stack) -> None:
     assert driving, (robot(api), supervisor.events)
     truth = probe.latest_truth()
     assert truth is not None and driving["pose"]["frame_id"] == "odom"
-    # The archive thins odometry to 10 Hz: its pose is within 0.78 m/s * 0.5 s of the truth.
+    # The archive's pose is the robot state's (5 Hz): within 0.78 m/s * 0.5 s of the truth.
     assert math.dist((driving["pose"]["x_m"], driving["pose"]["y_m"]), (truth.x_m, truth.y_m)) < 0.5
     assert len(driving["path"]) >= 1 and driving["last_seen"]
 
@@ -129,3 +129,8 @@ def test_metrics_expose_every_services_counters(stack) -> None:
     assert until(lambda: scrape().get("himm_received_sonar_scan", {}).get(("mapper", "r1"), 0) > 0, 30)
     assert metrics["himm_received_odometry"][("planner", "r1")] > 0
     assert until(lambda: all(scrape()["himm_service_up"].get(k) == 1.0 for k in want), 30), scrape()
+    # The archive's fleet board reads the drive gateway's robot states, not the control loop's topics.
+    assert until(lambda: scrape().get("himm_received_drive_state", {}).get(("archive", "*"), 0) > 0, 30)
+    final = scrape()
+    for topic in ("odometry", "drive_cmd", "sim_truth"):
+        assert ("archive", "*") not in final.get(f"himm_received_{topic}", {}), topic
