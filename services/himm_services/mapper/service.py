@@ -141,6 +141,7 @@ def serve(settings: MapperSettings, runtime: Runtime) -> None:
         bus.queryable(keys.grid_snapshot_key("*"), queries)  # type: ignore[arg-type]
         status = {r: bus.status_publisher(r) for r in settings.robots}
         runtime.log.info("mapping as map %s", mapper.map_id)
+        runtime.settled()
         while not runtime.stopping.is_set():
             query = queries.take(timeout=0.05)
             if query is not None:

@@ -383,6 +383,7 @@ def serve(settings: PlannerSettings, runtime: Runtime) -> None:
             bus.liveliness_token(robot)
         status = {r: bus.status_publisher(r) for r in settings.robots}
         next_watch = 0.0
+        runtime.settled()
         while not runtime.stopping.is_set():
             inbound = inbox.take(timeout=0.01)
             if inbound is not None:

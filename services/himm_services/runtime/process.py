@@ -76,6 +76,13 @@ class Runtime:
             counters.add("slow_cycles")
             self.log.debug("slow %s cycle: %.1f ms (%d queued)", what, took * 1e3, len(backlog))
 
+    def settled(self) -> None:
+        """Call once set up (kernels compiled or loaded, the bus open), before the loop:
+        what was made so far lives as long as the process, so it joins what
+        :func:`run_service` moved out of the cyclic collector's sight at start."""
+        gc.collect()
+        gc.freeze()
+
     def status_due(self, period_s: float) -> bool:
         """True once every ``period_s`` seconds (monotonic clock)."""
         now = time.monotonic()
