@@ -30,8 +30,6 @@ DriveState = Literal["driving", "arrived", "collided", "watchdog_stop", "stopped
 #: A robot state older than this [s] (ten of the gateway's 5 Hz states missed) means
 #: the board has no data on the robot's drive.
 STATE_STALE_S = 2.0
-#: The same, by its former name (when the board read odometry).
-ODOMETRY_STALE_S = STATE_STALE_S
 #: The robot stands below this speed [m/s].
 STANDING_MPS = 0.05
 #: Path points are at least this far apart [m] ...

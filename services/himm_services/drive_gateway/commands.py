@@ -3,6 +3,7 @@ fresh ones to the limiter, remember the last one (:class:`LastCommand`), report 
 watchdog's trips in the status counters, and sum it all up with the pose in a
 :class:`~himm.wire.messages.RobotState` (:func:`robot_state`, paced by :class:`Every`).
 
+:class:`StateReporter` publishes them for the serial and ROS 2 backends.
 :func:`robot_state`, :class:`LastCommand` and :class:`Every` are pure (no bus, no clock
 of their own: times are the caller's, seconds on the limiter's clock)."""
 
@@ -12,7 +13,7 @@ from dataclasses import dataclass
 
 from himm.drive.limits import CommandLimiter
 from himm.wire.messages import MAX_COMMAND_AGE_S, DriveCommand, Odometry, RobotState
-from himm_services.runtime.bus import Bus, Inbound, Inbox
+from himm_services.runtime.bus import Bus, Inbound, Inbox, TypedPublisher
 
 
 @dataclass
@@ -109,13 +110,31 @@ def state_of(odom: Odometry, seq: int, last: LastCommand, limiter: CommandLimite
     )
 
 
+class StateReporter:
+    """A backend's robot states from its last odometry: :meth:`publish` at most every
+    ``1 / hz`` seconds, numbered, with the last command (:attr:`last_command`, which
+    :func:`take_commands` keeps) and the limiter's watchdog."""
+
+    def __init__(self, publisher: TypedPublisher[RobotState], hz: float) -> None:
+        self.last_command = LastCommand()
+        self._publisher = publisher
+        self._timer = Every(1.0 / hz)
+        self._seq = 0
+
+    def publish(self, odom: Odometry | None, limiter: CommandLimiter, now: float) -> None:
+        """The state at ``now`` [s, monotonic], if one is due (and a pose has come)."""
+        if odom is not None and self._timer.due(now):
+            self._seq += 1
+            self._publisher.put(state_of(odom, self._seq, self.last_command, limiter, now))
+
+
 def take_commands(
     commands: Inbox[Inbound],
     bus: Bus,
     robot: str,
     limiter: CommandLimiter,
     now: float,
-    last: LastCommand | None = None,
+    last: LastCommand,
 ) -> None:
     """Every queued drive command for ``robot`` to the limiter (and ``last``), at ``now``
     [s, monotonic]."""
@@ -123,8 +142,7 @@ def take_commands(
         cmd = bus.decode(inbound, DriveCommand)
         if cmd is not None and cmd.robot_id == robot:
             limiter.command(cmd.speed_mps, cmd.heading_rad, now)
-            if last is not None:
-                last.take(cmd, now)
+            last.take(cmd, now)
 
 
 def report_trips(limiter: CommandLimiter, bus: Bus, reported: int) -> int:

@@ -23,7 +23,7 @@ from himm.drive.twist import TwistLimits, twist_toward
 from himm.export.ros import quaternion_yaw, time_ns
 from himm.wire import keys
 from himm.wire.messages import Odometry, RobotState
-from himm_services.drive_gateway.commands import Every, LastCommand, report_trips, state_of, take_commands
+from himm_services.drive_gateway.commands import StateReporter, report_trips, take_commands
 from himm_services.drive_gateway.service import DriveSettings
 from himm_services.ros2 import qos
 from himm_services.ros2.convert import RosTypes
@@ -71,11 +71,10 @@ def serve_ros2(settings: DriveSettings, runtime: Runtime) -> None:
         bus.subscribe(keys.drive_cmd_key(robot), "drive_cmd", commands)
         bus.liveliness_token(robot)
         odom_pub = bus.publisher(keys.odom_key(robot), Odometry, Flow.POSE)
-        state_pub = bus.publisher(keys.drive_state_key(robot), RobotState, Flow.POSE)
-        last_command = LastCommand()
+        states = StateReporter(
+            bus.publisher(keys.drive_state_key(robot), RobotState, Flow.POSE), settings.state_hz
+        )
         last_odom: Odometry | None = None
-        state_timer = Every(1.0 / settings.state_hz)
-        state_seq = 0
         publish_status = bus.status_publisher(robot)
         period = 1.0 / settings.rate_hz
         next_tick = time.monotonic()
@@ -83,7 +82,7 @@ def serve_ros2(settings: DriveSettings, runtime: Runtime) -> None:
         seq = trips = 0
         while not runtime.stopping.is_set():
             now = time.monotonic()
-            take_commands(commands, bus, robot, limiter, now, last_command)
+            take_commands(commands, bus, robot, limiter, now, states.last_command)
             try:
                 samples = odom_reader.take(N=64)
             except Exception:  # noqa: BLE001 - a malformed sample from the DDS side
@@ -109,9 +108,7 @@ def serve_ros2(settings: DriveSettings, runtime: Runtime) -> None:
                 )
                 trips = report_trips(limiter, bus, trips)
                 next_tick = max(next_tick + period, now)
-            if last_odom is not None and state_timer.due(now):  # a state needs a pose
-                state_seq += 1
-                state_pub.put(state_of(last_odom, state_seq, last_command, limiter, now))
+            states.publish(last_odom, limiter, now)  # once a pose has come
             if runtime.status_due(settings.status_period_s):
                 publish_status(
                     "ok" if seq else "degraded", "driving" if seq else "no odometry from the robot yet"

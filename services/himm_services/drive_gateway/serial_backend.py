@@ -15,7 +15,7 @@ from himm.drive.limits import CommandLimiter, DriveLimits
 from himm.wire import keys
 from himm.wire.messages import Odometry, RobotState
 from himm.wire.serial import ClockMapper, DriveSetpoint, OdometrySample
-from himm_services.drive_gateway.commands import Every, LastCommand, report_trips, state_of, take_commands
+from himm_services.drive_gateway.commands import StateReporter, report_trips, take_commands
 from himm_services.drive_gateway.service import DriveSettings
 from himm_services.runtime.bus import Bus, Flow, Inbound, Inbox
 from himm_services.runtime.process import Runtime
@@ -30,7 +30,9 @@ def serve_serial(settings: DriveSettings, runtime: Runtime) -> None:
         bus.subscribe(keys.drive_cmd_key(robot), "drive_cmd", commands)
         bus.liveliness_token(robot)
         odom_pub = bus.publisher(keys.odom_key(robot), Odometry, Flow.POSE)
-        state_pub = bus.publisher(keys.drive_state_key(robot), RobotState, Flow.POSE)
+        states = StateReporter(
+            bus.publisher(keys.drive_state_key(robot), RobotState, Flow.POSE), settings.state_hz
+        )
         publish_status = bus.status_publisher(robot)
         limiter = CommandLimiter(
             DriveLimits(
@@ -44,14 +46,11 @@ def serve_serial(settings: DriveSettings, runtime: Runtime) -> None:
         last_t: float | None = None
         seq = 0
         trips = 0
-        last_command = LastCommand()
         last_odom: Odometry | None = None
-        state_timer = Every(1.0 / settings.state_hz)
-        state_seq = 0
         try:
             while not runtime.stopping.is_set():
                 now = time.monotonic()
-                take_commands(commands, bus, robot, limiter, now, last_command)
+                take_commands(commands, bus, robot, limiter, now, states.last_command)
                 while (item := link.inbox.take(timeout=0)) is not None:
                     sentence, arrived = item
                     if not isinstance(sentence, OdometrySample):
@@ -83,9 +82,7 @@ def serve_serial(settings: DriveSettings, runtime: Runtime) -> None:
                     link.send(DriveSetpoint(round(speed * 1000), round(heading * 1000)))
                     trips = report_trips(limiter, bus, trips)
                     next_tick = max(next_tick + period, now)
-                if last_odom is not None and state_timer.due(now):  # a state needs a pose
-                    state_seq += 1
-                    state_pub.put(state_of(last_odom, state_seq, last_command, limiter, now))
+                states.publish(last_odom, limiter, now)  # once a pose has come
                 if runtime.status_due(settings.status_period_s):
                     publish_status(
                         "ok" if seq else "degraded", "driving" if seq else "no odometry from the drive yet"

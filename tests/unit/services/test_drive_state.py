@@ -11,7 +11,7 @@ from himm.drive.limits import CommandLimiter, DriveLimits
 from himm.wire import keys
 from himm.wire.codec import decode, encode
 from himm.wire.messages import MAX_COMMAND_AGE_S, DriveCommand, Odometry, RobotState
-from himm_services.drive_gateway.commands import Every, LastCommand, robot_state, state_of
+from himm_services.drive_gateway.commands import Every, LastCommand, StateReporter, robot_state, state_of
 from himm_services.drive_gateway.service import DriveSettings
 from himm_services.drive_gateway.simulated_backend import SimDrive
 
@@ -44,6 +44,22 @@ def test_every_is_due_once_per_period_without_bursts() -> None:
     assert not every.due(10.39) and every.due(10.41)  # on the period, not 0.2 s after 10.21
     assert every.due(15.0)  # late by seconds: due once ...
     assert not every.due(15.01) and not every.due(15.19) and every.due(15.21)  # ... then every 0.2 s
+
+
+def test_a_reporter_publishes_numbered_states_at_its_rate_once_a_pose_has_come() -> None:
+    published: list[RobotState] = []
+    reporter = StateReporter(_Publisher(published), 5.0)  # type: ignore[arg-type]
+    limiter = CommandLimiter(DriveLimits(watchdog=0.3))
+    reporter.publish(None, limiter, 10.0)
+    assert published == []  # no pose yet
+    odom = Odometry("r1", 1, 0, "odom", 1.0, 2.0, 0.5, 0.3, 0.0)
+    reporter.last_command.take(command(3), 10.0)
+    limiter.command(0.5, 0.0, 10.0)
+    for now in (10.05, 10.1, 10.26, 10.3, 10.47):
+        reporter.publish(odom, limiter, now)
+    assert [s.seq for s in published] == [1, 2, 3]  # at 10.05, 10.26 and 10.47: 5 Hz
+    assert published[0].command_seq == 3 and published[0].x_m == 1.0
+    assert published[0].command_age_s == pytest.approx(0.05)
 
 
 def test_the_last_command_ages_up_to_the_cap() -> None:

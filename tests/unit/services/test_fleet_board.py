@@ -8,7 +8,6 @@ from __future__ import annotations
 import math
 from typing import Any
 
-import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from prometheus_client import CollectorRegistry, generate_latest
@@ -180,9 +179,8 @@ def test_the_worker_takes_robot_states_not_odometry_commands_or_truth() -> None:
     assert board.robot("r1", 7.0).goal.x_m == 4.0  # type: ignore[union-attr]
 
 
-@pytest.mark.parametrize("name", ["ODOMETRY_STALE_S", "STATE_STALE_S"])
-def test_the_staleness_bound_is_two_seconds(name: str) -> None:
-    assert getattr(fleet, name) == 2.0
+def test_the_staleness_bound_is_two_seconds() -> None:
+    assert fleet.STATE_STALE_S == 2.0
 
 
 def scrape(board: FleetBoard) -> dict[str, dict[tuple[str, str], float]]:
