@@ -86,9 +86,7 @@ def test_fig4_in_real_time_reaches_the_goal_despite_garbage_on_every_topic(stack
     )
     assert probe.counter("mapper", "malformed_sonar_scan") >= len(GARBAGE)
     assert probe.counter("planner", "malformed_grid_delta") >= len(GARBAGE)
-    # The planner takes only the newest odometry once a cycle: garbage the next sample
-    # replaced never reaches it (tests/integration/test_planner_goals.py: garbage that is
-    # the newest is dropped and counted, and the pose stays).
+    assert probe.counter("planner", "malformed_odometry") >= len(GARBAGE)
     assert probe.counter("planner", "malformed_goal") >= len(GARBAGE)
     assert probe.counter("drive-gateway", "malformed_drive_cmd") >= len(GARBAGE)
     assert probe.counter("sonar-gateway", "malformed_sim_truth") >= len(GARBAGE)
