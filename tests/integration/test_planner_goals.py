@@ -10,7 +10,7 @@ from conftest import free_port
 from himm.mapping.grid import HistogramGrid
 from himm.mapping.replica import delta_since, snapshot_of
 from himm.wire import codec, keys
-from himm.wire.messages import Goal, Odometry
+from himm.wire.messages import DriveCommand, Goal, Odometry
 from himm_services.planner.service import Planner, PlannerSettings
 from himm_services.runtime.bus import Bus, Inbound, Inbox
 
@@ -51,3 +51,103 @@ def test_a_goal_beyond_the_limit_is_refused_and_counted_and_a_near_one_is_taken(
         planner.handle(inbound("goal", keys.goal_key("r1"), absurd))
         tick()
         assert planner.robots["r1"].goal == (3.0, 0.0) and bus.counters.get("goals_refused") == 2
+
+
+def test_the_newest_odometry_is_taken_once_a_cycle_and_garbage_in_its_place_is_dropped() -> None:
+    port = free_port()
+    settings = PlannerSettings(
+        zenoh_mode="peer", zenoh_listen=[f"tcp/127.0.0.1:{port}"], zenoh_insecure=True, robots=["r1"]
+    )
+    drive_settings = PlannerSettings(
+        zenoh_mode="peer", zenoh_connect=[f"tcp/127.0.0.1:{port}"], zenoh_insecure=True, robots=["r1"]
+    )
+    with Bus(settings, "planner") as bus, Bus(drive_settings, "drive-gateway") as drive:
+        planner = Planner(settings, bus, Inbox())
+        plan = planner.robots["r1"]
+        raw = drive._session().declare_publisher(keys.odom_key("r1"))
+
+        def taken(now: float) -> bool:
+            planner.take_odometry(plan, now)
+            return plan.pose is not None
+
+        def odom(x: float) -> bytes:
+            return codec.encode(Odometry("r1", int(x), time.time_ns(), "odom", x, 0.0, 0.0, 0.5, 0.0))
+
+        deadline = time.monotonic() + 30.0
+        while not taken(time.monotonic()):  # until the two sessions have found each other
+            assert time.monotonic() < deadline, "no odometry arrived"
+            raw.put(odom(1.0))
+            time.sleep(0.05)
+        received = bus.counters.get("received_odometry")
+        for x in (2.0, 3.0, 4.0):  # three samples before a take: the newest is the one kept
+            raw.put(odom(x))
+        while plan.pose.x != 4.0:
+            assert time.monotonic() < deadline, f"the newest pose never came: {plan.pose}"
+            time.sleep(0.01)
+            taken(time.monotonic())
+        assert bus.counters.get("received_odometry") - received < 3  # the replaced ones cost nothing
+        raw.put(b"\xc1 not msgpack")
+        while bus.counters.get("malformed_odometry") == 0:
+            assert time.monotonic() < deadline, "the garbage was never taken"
+            planner.take_odometry(plan, time.monotonic())
+            time.sleep(0.01)
+        assert plan.pose.x == 4.0  # the pose it had
+
+
+def test_odometry_taken_at_every_watch_stays_fresh_across_a_long_gap_between_deltas() -> None:
+    """A loaded machine (or a mapper restart) can space deltas more than ``stale_after_s``
+    apart. The pose the watch keeps taking must still count as fresh when the next delta
+    comes: its command steers, it is not 'stale' (the robot would never move again)."""
+    port = free_port()
+    common = {"zenoh_insecure": True, "robots": ["r1"], "goal_x_m": 3.0, "goal_y_m": 0.0}
+    settings = PlannerSettings(zenoh_mode="peer", zenoh_listen=[f"tcp/127.0.0.1:{port}"], **common)
+    drive_settings = PlannerSettings(zenoh_mode="peer", zenoh_connect=[f"tcp/127.0.0.1:{port}"], **common)
+    with Bus(settings, "planner") as bus, Bus(drive_settings, "drive-gateway") as drive:
+        planner = Planner(settings, bus, Inbox())
+        plan = planner.robots["r1"]
+        commands: Inbox[Inbound] = Inbox()
+        drive.subscribe(keys.drive_cmd_key("r1"), "drive_cmd", commands)
+        raw = drive._session().declare_publisher(keys.odom_key("r1"))
+        grid = HistogramGrid()
+        plan.replica.on_snapshot(snapshot_of(grid, "r1", "m1", 0, 0))
+
+        def odometry_and_watch(x: float) -> None:
+            deadline = time.monotonic() + 30.0
+            while plan.pose is None or plan.pose.x != x:  # the watch takes it once it is here
+                assert time.monotonic() < deadline, "the odometry never arrived"
+                # again until taken: the sessions may not have found each other yet
+                raw.put(codec.encode(Odometry("r1", 1, time.time_ns(), "odom", x, 0.0, 0.0, 0.0, 0.0)))
+                time.sleep(0.01)
+                with planner.lock:
+                    planner.watch()
+
+        seq = iter(range(1, 1_000_000))
+
+        def delta_command() -> str | None:
+            """The source of the command for one more delta (None: none came in 1 s)."""
+            grid.apply(np.array([0.0]), np.array([0.0]), np.array([0.0]), np.array([1.0]))
+            delta, _ = delta_since(grid, 0, "r1", "m1", next(seq), 0)
+            with planner.lock:
+                planner.handle(inbound("grid_delta", keys.grid_delta_key("r1"), delta))
+            while (arrived := commands.take(timeout=1.0)) is not None:
+                command = codec.decode(arrived.payload, DriveCommand)
+                if command.stamp_ns == delta.stamp_ns:
+                    return command.source
+            return None
+
+        deadline = time.monotonic() + 30.0
+        odometry_and_watch(0.01)
+        while delta_command() != "vfh+":  # until the commands cross between the sessions
+            assert time.monotonic() < deadline, "the planner never steered"
+            odometry_and_watch(plan.pose.x + 0.01)
+        gap_from = time.monotonic()
+        x = plan.pose.x
+        while time.monotonic() - gap_from < 3 * settings.stale_after_s:  # no deltas meanwhile
+            x += 0.01  # odometry at 50 Hz, a watch after each sample
+            raw.put(codec.encode(Odometry("r1", 1, time.time_ns(), "odom", x, 0.0, 0.0, 0.0, 0.0)))
+            time.sleep(0.02)
+            with planner.lock:
+                planner.watch()
+            # a steady odometry stream is never judged stale, whatever the deltas do
+            assert time.monotonic() - plan.odom_at <= settings.stale_after_s
+        assert delta_command() == "vfh+"

@@ -15,6 +15,7 @@ import yaml
 from PIL import Image
 from stack_support import WRITERS, Probe, busy_cores, client_settings, stack_config
 
+from himm.simulation.course_files import load_course
 from himm.wire import codec, keys
 from himm.wire.messages import GridDelta, GridSnapshot
 from himm_services.runtime.bus import Bus
@@ -86,7 +87,9 @@ def test_fig4_in_real_time_reaches_the_goal_despite_garbage_on_every_topic(stack
     )
     assert probe.counter("mapper", "malformed_sonar_scan") >= len(GARBAGE)
     assert probe.counter("planner", "malformed_grid_delta") >= len(GARBAGE)
-    assert probe.counter("planner", "malformed_odometry") >= len(GARBAGE)
+    # The planner takes only the newest odometry once a cycle: garbage the next sample
+    # replaced never reaches it (tests/integration/test_planner_goals.py: garbage that is
+    # the newest is dropped and counted, and the pose stays).
     assert probe.counter("planner", "malformed_goal") >= len(GARBAGE)
     assert probe.counter("drive-gateway", "malformed_drive_cmd") >= len(GARBAGE)
     assert probe.counter("sonar-gateway", "malformed_sim_truth") >= len(GARBAGE)
@@ -207,6 +210,16 @@ def _mapper_restart(stack) -> None:
         return len(maps) >= 2
 
     assert probe.wait_for(archive_has_two_maps, 20, supervisor)
+    # The planner steers on the new map: sent back to the start (on a loaded machine the
+    # resync can take long enough for the robot to have reached its goal meanwhile).
+    start = load_course("fig4").start
+    posted = httpx.post(
+        f"{supervisor.api}/robots/r1/goal",
+        json={"x_m": start[0], "y_m": start[1]},
+        headers={"Authorization": f"Bearer {probe.endpoint.api_token}"},
+        timeout=10,
+    )
+    assert posted.status_code == 202, posted.text
     assert probe.wait_for(lambda: moving(probe), 30, supervisor)
     truth = probe.latest_truth()
     assert truth is not None and not truth.collided

@@ -10,10 +10,13 @@ stamped with the scan's stamp so the reaction latency can be measured, and, for 
 that make one, the polar histogram for monitors (``histogram_hz``, 2 Hz). Deltas
 and scans are handled on zenoh's network thread as they arrive (no hand-off to another
 thread on the reaction path); goals, snapshots and the periodic replans of the global
-path on the service's own, after the command they would have held up. Odometry is
-handled on zenoh's thread too (its arrival time is what the freshness check needs). A planner
-that uses raw readings gets the robot's sonar scans too. When odometry or map updates are
-older than ``stale_after_s`` (300 ms), it commands zero speed.
+path on the service's own, after the command they would have held up. Odometry (25 Hz)
+is not handled as it arrives: zenoh keeps the newest sample (a ring of one, no Python
+per sample), and the planner takes it at every cycle and at every watch (20 Hz); a
+sample it finds arrived after the previous take, which is the arrival the freshness
+check assumes (never later than the truth, at most one take early). A planner that uses
+raw readings gets the robot's sonar scans too. When odometry or map updates are older
+than ``stale_after_s`` (300 ms), it commands zero speed.
 """
 
 from __future__ import annotations
@@ -42,7 +45,7 @@ from himm.wire.messages import (
     PolarHistogram,
     SonarScan,
 )
-from himm_services.runtime.bus import Bus, Flow, Inbound, Inbox, TypedPublisher
+from himm_services.runtime.bus import Bus, Flow, Inbound, Inbox, Latest, TypedPublisher
 from himm_services.runtime.process import Runtime, run_service
 from himm_services.runtime.settings import HimmSettings
 from himm_services.runtime.snapshot_fetch import fetch_snapshot
@@ -88,6 +91,7 @@ class RobotPlan:
     cmd_pub: TypedPublisher[DriveCommand]
     hist_pub: TypedPublisher[PolarHistogram]
     goal_pub: TypedPublisher[Goal]
+    odometry: Latest  # the newest odometry, kept by zenoh, taken once a cycle
     goal: tuple[float, float] | None = None
     goal_tolerance_m: float = 0.3
     goal_stamp_ns: int = 0
@@ -95,7 +99,8 @@ class RobotPlan:
     pose: Pose | None = None
     speed: float = 0.0
     heading: float = 0.0
-    odom_at: float = -math.inf  # monotonic arrival of the newest odometry
+    odom_at: float = -math.inf  # monotonic arrival of the newest odometry (at the latest)
+    odom_taken_at: float = -math.inf  # when the odometry was last taken
     histogram_at: float = -math.inf  # when the last polar histogram was published
     delta_at: float = -math.inf  # monotonic arrival of the newest applied delta
     snapshot_asked_at: float = -math.inf
@@ -124,6 +129,7 @@ class Planner:
                 # blocking put bound for a router whose link is down holds up the robot's
                 # router, and the drive commands behind it, until the link times out.
                 bus.publisher(keys.goal_active_key(robot), Goal, Flow.STATUS, "goal_active"),
+                bus.latest(keys.odom_key(robot), "odometry"),
             )
             if settings.goal_x_m is not None and settings.goal_y_m is not None:
                 plan.goal = (settings.goal_x_m, settings.goal_y_m)
@@ -147,15 +153,10 @@ class Planner:
                 outcome = plan.replica.on_delta(delta)
                 if outcome is DeltaOutcome.APPLIED:
                     plan.delta_at = now
+                    self.take_odometry(plan, now)
                     self.command(plan, delta.stamp_ns, now)
         elif inbound.topic == "odometry":
-            odom = self.bus.decode(inbound, Odometry)
-            if odom is not None and (plan := self._plan_for(odom.robot_id, inbound)) is not None:
-                if plan.pose is None:
-                    plan.heading = odom.yaw_rad
-                plan.pose = Pose(odom.x_m, odom.y_m, odom.yaw_rad)
-                plan.speed = odom.speed_mps
-                plan.odom_at = now
+            self.on_odometry(inbound, now)
         elif inbound.topic == "goal":
             goal = self.bus.decode(inbound, Goal)
             if goal is not None and (plan := self._plan_for(goal.robot_id, inbound)) is not None:
@@ -170,6 +171,26 @@ class Planner:
             scan = self.bus.decode(inbound, SonarScan)
             if scan is not None and (plan := self._plan_for(scan.robot_id, inbound)) is not None:
                 plan.readings = Readings(scan.x_m, scan.y_m, scan.theta_rad, scan.range_m)
+
+    def on_odometry(self, inbound: Inbound, arrived_at: float) -> None:
+        """The robot's pose and speed from an odometry sample that arrived at ``arrived_at``
+        (monotonic [s])."""
+        odom = self.bus.decode(inbound, Odometry)
+        if odom is not None and (plan := self._plan_for(odom.robot_id, inbound)) is not None:
+            if plan.pose is None:
+                plan.heading = odom.yaw_rad
+            plan.pose = Pose(odom.x_m, odom.y_m, odom.yaw_rad)
+            plan.speed = odom.speed_mps
+            plan.odom_at = max(plan.odom_at, arrived_at)
+
+    def take_odometry(self, plan: RobotPlan, now: float) -> None:
+        """The newest odometry zenoh kept for the robot, if one came since the last take;
+        it arrived after that take, so that is the arrival the freshness check assumes (it
+        never thinks the pose newer than it is)."""
+        sample = plan.odometry.take()
+        if sample is not None:
+            self.on_odometry(sample, plan.odom_taken_at)
+        plan.odom_taken_at = now
 
     def replan(self) -> None:
         """The global paths that fell due in the last cycles (off the reaction path)."""
@@ -300,6 +321,10 @@ class Planner:
             self.on_snapshot(snapshot)
         now = time.monotonic()
         for plan in self.robots.values():
+            # At every watch, not only when it looks stale: the arrival a take assumes is
+            # the previous take, so takes must come often whatever the deltas do (deltas
+            # 300 ms apart on a loaded machine would otherwise make every pose look stale).
+            self.take_odometry(plan, now)
             stale = (
                 now - plan.odom_at > self.settings.stale_after_s
                 or now - plan.delta_at > self.settings.stale_after_s
@@ -357,7 +382,6 @@ def serve(settings: PlannerSettings, runtime: Runtime) -> None:
 
         for robot in settings.robots:
             bus.subscribe(keys.grid_delta_key(robot), "grid_delta", on_input)
-            bus.subscribe(keys.odom_key(robot), "odometry", on_input)
             bus.subscribe(keys.goal_key(robot), "goal", inbox)
             if planner.robots[robot].navigator.planner.uses_readings:
                 bus.subscribe(keys.sonar_scan_key(robot), "sonar_scan", on_input)

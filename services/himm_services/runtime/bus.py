@@ -269,6 +269,29 @@ class TypedPublisher(Generic[M]):
         self._counters.add(f"published_{self._topic}")
 
 
+class Latest:
+    """The newest sample of a subscription that zenoh keeps (see :meth:`Bus.latest`)."""
+
+    def __init__(self, subscriber: zenoh.Subscriber, topic: str, counters: Counters) -> None:
+        self._subscriber = subscriber
+        self._topic = topic
+        self._counters = counters
+
+    def take(self) -> Inbound | None:
+        """The sample that arrived since the last take (the newest, if several did), or
+        None; one over ``MAX_PAYLOAD_BYTES`` is dropped unread (``oversized_<topic>``).
+        Its ``received_ns`` is the time of this take (monotonic [ns]): it arrived between
+        the last take and this one."""
+        sample = self._subscriber.try_recv()
+        if sample is None:
+            return None
+        payload = sample.payload
+        if len(payload) > MAX_PAYLOAD_BYTES:
+            self._counters.add(f"oversized_{self._topic}")
+            return None
+        return Inbound(self._topic, str(sample.key_expr), payload.to_bytes(), time.monotonic_ns())
+
+
 class Bus:
     """One service's zenoh session and entities. Use as a context manager.
 
@@ -399,6 +422,15 @@ class Bus:
         self._entities.append(
             self._session().declare_subscriber(key, zenoh.handlers.Callback(on_sample, indirect=False))
         )
+
+    def latest(self, key: str, topic: str) -> Latest:
+        """The newest sample on ``key``, kept by zenoh itself (a ring of one, replaced as
+        samples arrive, no Python callback), taken when the service wants it
+        (:meth:`Latest.take`): for a flow read once a cycle, such as the planner's 25 Hz
+        odometry in a 6.25 Hz planning cycle, the samples in between cost no Python."""
+        subscriber = self._session().declare_subscriber(key, zenoh.handlers.RingChannel(1))
+        self._entities.append(subscriber)
+        return Latest(subscriber, topic, self.counters)
 
     def _guarded(self, handler: Callable[[Inbound], None], topic: str) -> Callable[[Inbound], None]:
         """``handler``, its exceptions counted and logged (at most once a second) instead
