@@ -105,6 +105,15 @@ def test_an_inbox_is_bounded_in_bytes_too() -> None:
     assert inbox.take(0).received_ns == 7 and inbox.bytes == 6000  # the newest are kept
 
 
+def test_an_inbox_drains_the_oldest_up_to_a_limit_without_waiting() -> None:
+    inbox: Inbox[Inbound] = Inbox(maxlen=100, max_bytes=10_000)
+    for i in range(5):
+        inbox.offer(Inbound("t", "k", bytes(1000), i))
+    assert [item.received_ns for item in inbox.drain(3)] == [0, 1, 2] and inbox.bytes == 2000
+    assert [item.received_ns for item in inbox.drain(10)] == [3, 4] and inbox.bytes == 0
+    assert inbox.drain(10) == [] and len(inbox) == 0
+
+
 def test_an_oversized_payload_is_dropped_before_it_is_copied(zenoh_port: int, monkeypatch) -> None:
     import himm_services.runtime.bus as bus_module
 

@@ -23,6 +23,12 @@ from himm_services.runtime.bus import Bus, Inbound, Inbox
 
 log = logging.getLogger("himm.archive")
 
+#: The worker wakes this often [s] and files what came meanwhile (the board's freshness
+#: is counted in seconds: a robot state is stale after 2 s).
+WAKE_PERIOD_S = 0.05
+#: Items filed in one wake-up at most (the rest wait for the next one).
+DRAIN_LIMIT = 4096
+
 _TOPICS: dict[str, tuple[str, type[Message]]] = {
     # topic tag: (key of every robot, message class)
     "drive_state": (keys.drive_state_key(ALL_ROBOTS), RobotState),
@@ -55,15 +61,14 @@ class FleetWorker:
             self._thread.join(timeout=10.0)
 
     def _run(self) -> None:
-        while not self._stop.is_set():
-            item = self.inbox.take(timeout=0.1)
-            if item is None:
-                continue
-            try:
-                self.handle(item, time.monotonic())
-            except Exception:  # noqa: BLE001 - the worker must survive a bad message
-                self.bus.counters.add("worker_errors")
-                log.exception("archive fleet worker error")
+        # Woken on a period, not per message: a fleet's states come one by one.
+        while not self._stop.wait(WAKE_PERIOD_S):
+            for item in self.inbox.drain(DRAIN_LIMIT):
+                try:
+                    self.handle(item, time.monotonic())
+                except Exception:  # noqa: BLE001 - the worker must survive a bad message
+                    self.bus.counters.add("worker_errors")
+                    log.exception("archive fleet worker error")
 
     def handle(self, item: Inbound, now_s: float) -> None:
         """Decode one sample, check it names the robot (and service) its key does, file it."""

@@ -67,9 +67,12 @@ def archive_map_id(robot: str, mapper_map_id: str) -> str:
 
 
 _INITIAL_BACKOFF_S = 0.25
-#: The worker's periodic duties (snapshot queries, version writes, pruning, status) run at
-#: most this often [s]: each looks at every robot, so not after every delta of a fleet.
+#: The worker wakes this often [s], takes what came meanwhile, then runs its periodic
+#: duties (snapshot queries, version writes, pruning, status), which look at every robot:
+#: not once per delta of a fleet. Nothing here is on a robot's reaction path.
 DUTY_PERIOD_S = 0.05
+#: Items the worker takes in one wake-up at most (the rest wait for the next one).
+DRAIN_LIMIT = 4096
 
 
 # ---------------------------------------------------------------------- inbox items
@@ -712,23 +715,12 @@ class ArchiveWorker:
 
     # -- the thread
     def _run(self) -> None:
-        next_status = next_duties = 0.0
-        while not self._stop.is_set():
-            item = self.inbox.take(timeout=0.05)
-            now = time.monotonic()
+        next_status = 0.0
+        while not self._stop.wait(DUTY_PERIOD_S):
             try:
-                if item is not None:
-                    self._handle(item, now)
-                    # drain what is there before the periodic work
-                    for _ in range(256):
-                        more = self.inbox.take(timeout=0)
-                        if more is None:
-                            break
-                        self._handle(more, time.monotonic())
+                for item in self.inbox.drain(DRAIN_LIMIT):
+                    self._handle(item, time.monotonic())
                 now = time.monotonic()
-                if now < next_duties:  # not after every delta: they look at every robot
-                    continue
-                next_duties = now + DUTY_PERIOD_S
                 for robot, query in self.core.due_queries(now):
                     self._query(robot, query)
                 self.core.due_versions(now)

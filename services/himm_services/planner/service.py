@@ -262,6 +262,8 @@ class Planner:
             plan.heading = command.steer
             self.publish(plan, stamp_ns, command.speed, command.steer, plan.navigator.planner.name)
         if navigator.replan_wanted:
+            if not self.replans_due:  # wake the service's thread (it sleeps until a watch)
+                self.inbox.offer(_REPLAN_DUE)
             self.replans_due.add(plan.robot)
         if command.histogram is not None and self._histogram_due(plan, now):
             self.publish_histogram(plan, stamp_ns, command)
@@ -356,6 +358,11 @@ class Planner:
             plan.snapshot_fetching = False
 
 
+#: Put in the inbox (goals, snapshots) by a cycle that leaves a replan due: wakes the
+#: service's thread, which replans right after that cycle's command.
+_REPLAN_DUE = Inbound("replan_due", "", b"", 0)
+
+
 def warm_up(settings: PlannerSettings) -> None:
     """One throwaway cycle (local planner and A* path) on a tiny grid, so that the compiled
     kernels are compiled or loaded from numba's cache now, not in the first real cycle."""
@@ -390,8 +397,9 @@ def serve(settings: PlannerSettings, runtime: Runtime) -> None:
         next_watch = 0.0
         runtime.settled()
         while not runtime.stopping.is_set():
-            inbound = inbox.take(timeout=0.01)
-            if inbound is not None:
+            # asleep until a goal, a snapshot or a due replan comes, or the next watch
+            inbound = inbox.take(timeout=max(0.0, next_watch - time.monotonic()))
+            if inbound is not None and inbound is not _REPLAN_DUE:
                 with planner.lock:
                     runtime.timed(planner.handle, inbound, inbound.topic, bus.counters, inbox)
             if planner.replans_due:

@@ -120,6 +120,16 @@ class Inbox(Generic[T]):
             self._bytes -= _size(item)
             return item
 
+    def drain(self, limit: int) -> list[T]:
+        """Up to ``limit`` of the oldest items, without waiting: for a consumer that wakes
+        on a period of its own rather than once per item (a wake-up per message costs more
+        than the message when they arrive one by one, as a fleet's robots' do)."""
+        with self._ready:
+            n = min(limit, len(self._items))
+            items = [self._items.popleft() for _ in range(n)]
+            self._bytes -= sum(_size(item) for item in items)
+            return items
+
     def close(self) -> None:
         with self._ready:
             self.closed = True
