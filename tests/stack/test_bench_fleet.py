@@ -48,6 +48,11 @@ def test_the_fleet_bench_measures_the_fleets_cost_per_robot(tmp_path) -> None:
         assert step["robot_router_cpu_share"] > 0
         # every robot's grid deltas reach the archive (a scan every 160 ms each)
         assert step["deltas_per_s"] > 0.5 * step["robots"] / 0.160
-    assert result["per_robot_slope"]["fleet_router_cpu_share"] is not None
+    slope = result["per_robot_slope"]
+    assert slope["fleet_router_cpu_share"] is not None
+    assert result["fleet_cores_per_robot"] == round(
+        slope["fleet_router_cpu_share"] + slope["archive_cpu_share"], 4
+    )
+    assert result["meets_floor"] == (result["fleet_cores_per_robot"] <= result["floor_cores_per_robot"])
     text = readme.read_text()
-    assert "old" not in text and "fleet router CPU" in text
+    assert "old" not in text and "fleet router CPU" in text and "cores per robot on the fleet's side" in text

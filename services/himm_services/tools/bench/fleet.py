@@ -18,7 +18,9 @@ the window:
   router carried: zenoh routes to the fleet only what the fleet subscribes to, the
   archive's grid deltas, statuses and liveliness, not the robots' scans or commands);
 * ``other_cpu_share``: everything else on the machine (the robots' services share its
-  cores here; on real robots they would not).
+  cores here; on real robots they would not);
+* ``fleet_cores_per_robot``: the two slopes together, what one more robot costs the
+  fleet's machine in cores, against :data:`FLOOR_CORES_PER_ROBOT` (``meets_floor``).
 
 Needs root (network namespaces). Fleet sizes are limited by this machine: every robot
 is five processes on the same cores.
@@ -48,6 +50,9 @@ FIRST_INDEX = 150
 
 #: A simulated robot's scan period [s]: a grid delta each.
 SCAN_PERIOD_S = 0.160
+#: What one more robot may cost the fleet's machine at most [cores] (the performance
+#: issue's floor for the central services when the simulated robots fill the machine).
+FLOOR_CORES_PER_ROBOT = 0.01
 
 
 def _cpu(supervisor: Supervisor, name: str) -> tuple[int, float] | None:
@@ -178,13 +183,24 @@ def run(robots: tuple[int, ...] = (1, 5, 10), window: float = 15.0) -> dict[str,
         key: _slope([(s["robots"], s[key]) for s in steps if s[key] is not None])
         for key in ("fleet_router_cpu_share", "archive_cpu_share")
     }
+    per_robot = fleet_cores_per_robot(slopes)
     return {
         "bench": "fleet",
         "course": COURSE,
         "machine": machine(),
         "steps": steps,
         "per_robot_slope": slopes,
+        "fleet_cores_per_robot": per_robot,
+        "floor_cores_per_robot": FLOOR_CORES_PER_ROBOT,
+        "meets_floor": per_robot is not None and per_robot <= FLOOR_CORES_PER_ROBOT,
     }
+
+
+def fleet_cores_per_robot(slopes: dict[str, float | None]) -> float | None:
+    """What one more robot costs the fleet's machine [cores]: its router's and the
+    archive's slopes together (None if either could not be measured)."""
+    router, archive = slopes["fleet_router_cpu_share"], slopes["archive_cpu_share"]
+    return None if router is None or archive is None else round(router + archive, 4)
 
 
 def readme_section(result: dict[str, Any]) -> str:
@@ -193,6 +209,9 @@ def readme_section(result: dict[str, Any]) -> str:
 
     def pct(value: float | None) -> str:
         return "-" if value is None else f"{100 * value:.1f}%"
+
+    def pct2(value: float | None) -> str:
+        return "-" if value is None else f"{100 * value:.2f}%"
 
     rows = [
         [
@@ -221,10 +240,13 @@ def readme_section(result: dict[str, Any]) -> str:
         rows,
     )
     slope = result["per_robot_slope"]
+    per_robot = fleet_cores_per_robot(slope)
     note = (
-        f"One more robot costs the fleet's router {pct(slope['fleet_router_cpu_share'])} and the archive "
-        f"{pct(slope['archive_cpu_share'])} of a core (least-squares slope over these sizes). "
-        if slope["fleet_router_cpu_share"] is not None and slope["archive_cpu_share"] is not None
+        f"One more robot costs the fleet's router {pct2(slope['fleet_router_cpu_share'])} and the archive "
+        f"{pct2(slope['archive_cpu_share'])} of a core (least-squares slope over these sizes): "
+        f"{per_robot} cores per robot on the fleet's side (floor {FLOOR_CORES_PER_ROBOT}: "
+        f"{'met' if per_robot <= FLOOR_CORES_PER_ROBOT else 'not met'}). "
+        if per_robot is not None
         else ""
     )
     return (
