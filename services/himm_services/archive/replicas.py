@@ -16,7 +16,8 @@
   each snapshot's chunks together, :func:`~himm_services.runtime.snapshot_fetch.fetch_snapshot`)
   whose whole snapshots come back through the same inbox, the archive's own liveliness
   token and status, and the :class:`~himm_services.archive.pruning.Pruner`'s steps
-  (retention). zenoh callbacks only enqueue; the worker thread does the rest.
+  (retention). zenoh callbacks only enqueue; the worker thread, woken every
+  ``DUTY_PERIOD_S`` (not once per message), does the rest.
 """
 
 from __future__ import annotations
