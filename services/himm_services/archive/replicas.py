@@ -718,9 +718,8 @@ class ArchiveWorker:
     def _run(self) -> None:
         next_status = 0.0
         while not self._stop.wait(DUTY_PERIOD_S):
+            self.handle_batch(self.inbox.drain(DRAIN_LIMIT))
             try:
-                for item in self.inbox.drain(DRAIN_LIMIT):
-                    self._handle(item, time.monotonic())
                 now = time.monotonic()
                 for robot, query in self.core.due_queries(now):
                     self._query(robot, query)
@@ -731,6 +730,17 @@ class ArchiveWorker:
                     next_status = now + self.status_period_s
                     state, detail = self.core.status()
                     self._publish_status(state, detail)
+            except Exception:  # noqa: BLE001 - the worker must survive a bad message
+                self.core.counters.add("worker_errors")
+                log.exception("archive worker error")
+
+    def handle_batch(self, items: list[Any]) -> None:
+        """Handle what one wake-up took, in order; an item that fails is counted
+        (``worker_errors``) and logged, and the rest are still handled (a lost query
+        completion would leave its robot waiting for an answer that never comes)."""
+        for item in items:
+            try:
+                self._handle(item, time.monotonic())
             except Exception:  # noqa: BLE001 - the worker must survive a bad message
                 self.core.counters.add("worker_errors")
                 log.exception("archive worker error")

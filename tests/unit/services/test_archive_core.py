@@ -14,9 +14,16 @@ from himm.mapping.grid import HistogramGrid
 from himm.mapping.replica import delta_since, snapshot_of
 from himm.mapping.snapshots import Snapshot
 from himm.wire.messages import GridDelta
-from himm_services.archive.replicas import ArchiveCore, ReplicaRegistry
+from himm_services.archive.replicas import (
+    ArchiveCore,
+    ArchiveWorker,
+    QueryDone,
+    ReplicaRegistry,
+    SnapshotReply,
+)
 from himm_services.archive.storage import NewVersion, SQLiteRepository
-from himm_services.runtime.bus import Counters
+from himm_services.runtime.bus import Bus, Counters
+from himm_services.runtime.settings import HimmSettings
 
 ALIVE = "himm/r1/alive/mapper"
 
@@ -296,3 +303,21 @@ def test_live_bounds_and_regions_read_the_replica_without_copying_it(setup) -> N
         view, bounds, region = registry.live_region("r1", lambda b, s: box)
         assert bounds == whole.raster.box and view.generation == whole.view.generation
         assert region.box == box and np.array_equal(region.state, whole.raster.crop(box).state)
+
+
+def test_an_item_that_fails_does_not_lose_the_rest_of_its_batch(setup, caplog) -> None:
+    """The worker takes what came in one wake-up; one item that raises must not lose the
+    snapshot or the query completion behind it (the robot would wait for an answer that
+    never comes, and never resync)."""
+    core, _, registry, counters = setup
+    mapper = Mapper()
+    mapper.delta()
+    core.on_liveliness(ALIVE, True, 0.0)
+    [(robot, query)] = core.due_queries(0.0)
+    worker = ArchiveWorker(Bus(HimmSettings(zenoh_insecure=True), "archive"), core)  # never opened
+    broken = SnapshotReply(robot, query, None)  # type: ignore[arg-type]
+    with caplog.at_level(logging.ERROR, logger="himm.archive"):
+        worker.handle_batch([broken, SnapshotReply(robot, query, mapper.snapshot()), QueryDone(robot, query)])
+    assert counters.get("worker_errors") == 1 and "archive worker error" in caplog.text
+    assert counters.get("resyncs") == 1 and not registry.entry(robot).replica.needs_snapshot
+    assert registry.entry(robot).query_id is None  # answered and done: the next one can go out
