@@ -13,6 +13,8 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import httpx
+
 from conftest import free_port
 from himm.wire import keys
 from himm.wire.messages import DriveCommand, RobotState, ServiceStatus, SimTruth
@@ -44,6 +46,17 @@ def wait_until_online(api: str, timeout: float, robot: str = "r1") -> bool:
             pass
         time.sleep(0.5)
     return False
+
+
+def post_goal(api: str, token: str, x_m: float, y_m: float, robot: str = "r1") -> httpx.Response:
+    """``POST /robots/{robot}/goal`` on the archive's REST API at ``api`` (a goal in the
+    map frame [m]), authenticated with ``token``."""
+    return httpx.post(
+        f"{api}/robots/{robot}/goal",
+        json={"x_m": x_m, "y_m": y_m},
+        headers={"Authorization": f"Bearer {token}"},
+        timeout=10,
+    )
 
 
 @contextmanager

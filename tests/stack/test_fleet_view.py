@@ -12,7 +12,7 @@ from typing import Any
 import httpx
 import pytest
 from prometheus_client.parser import text_string_to_metric_families
-from stack_support import Probe, stack_config
+from stack_support import Probe, post_goal, stack_config
 
 from himm.simulation.course_files import load_course
 from himm_services.tools.stack import START_ORDER
@@ -72,12 +72,7 @@ def test_robots_carry_pose_speed_goal_path_and_drive_state(stack) -> None:
         lambda: (r := robot(api)) and math.dist((r["pose"]["x_m"], r["pose"]["y_m"]), start[:2]) > 2, 60
     )
     assert away, robot(api)
-    posted = httpx.post(
-        f"{api}/robots/r1/goal",
-        json={"x_m": start[0], "y_m": start[1]},
-        headers={"Authorization": f"Bearer {token}"},
-        timeout=5,
-    )
+    posted = post_goal(api, token, start[0], start[1])
     assert posted.status_code == 202, posted.text
     goal = until(lambda: (g := robot(api).get("goal")) and g["x_m"] == start[0] and g, 10)
     assert goal and goal["y_m"] == start[1] and goal["frame_id"] == "map"

@@ -13,7 +13,7 @@ import httpx
 import pytest
 import yaml
 from PIL import Image
-from stack_support import WRITERS, Probe, busy_cores, client_settings, stack_config
+from stack_support import WRITERS, Probe, busy_cores, client_settings, post_goal, stack_config
 
 from himm.simulation.course_files import load_course
 from himm.wire import codec, keys
@@ -213,12 +213,7 @@ def _mapper_restart(stack) -> None:
     # The planner steers on the new map: sent back to the start (on a loaded machine the
     # resync can take long enough for the robot to have reached its goal meanwhile).
     start = load_course("fig4").start
-    posted = httpx.post(
-        f"{supervisor.api}/robots/r1/goal",
-        json={"x_m": start[0], "y_m": start[1]},
-        headers={"Authorization": f"Bearer {probe.endpoint.api_token}"},
-        timeout=10,
-    )
+    posted = post_goal(supervisor.api, probe.endpoint.api_token, start[0], start[1])
     assert posted.status_code == 202, posted.text
     assert probe.wait_for(lambda: moving(probe), 30, supervisor)
     truth = probe.latest_truth()
