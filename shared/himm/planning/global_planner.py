@@ -221,21 +221,32 @@ def _astar(blocked, sx, sy, gx, gy):  # pragma: no cover - compiled
 
 
 def carrot(path: FloatArray, position: tuple[float, float], lookahead: float) -> tuple[float, float]:
-    """The point ``lookahead`` metres along ``path`` beyond the path point nearest ``position``."""
-    if len(path) == 1:
-        return float(path[0, 0]), float(path[0, 1])
-    nearest = int(np.argmin(np.hypot(path[:, 0] - position[0], path[:, 1] - position[1])))
-    # Segment lengths in one call (the same values segment by segment would give); the
-    # walk along them stays a plain loop, in the same order, so the carrot is the same.
-    ahead = path[nearest:]
-    step = np.diff(ahead, axis=0)
-    lengths = np.hypot(step[:, 0], step[:, 1]).tolist()
-    points = ahead.tolist()
+    """The point ``lookahead`` metres along ``path`` beyond the path point nearest ``position``
+    (the first of equally near ones)."""
+    x, y = _carrot(
+        np.ascontiguousarray(path, dtype=np.float64), float(position[0]), float(position[1]), lookahead
+    )
+    return float(x), float(y)
+
+
+@njit(cache=True)
+def _carrot(path, px, py, lookahead):  # pragma: no cover - compiled
+    """:func:`carrot` in one compiled call, once a cycle: the nearest point by hypot,
+    then a walk along the segments' lengths (hypot of each step) from there."""
+    n = path.shape[0]
+    if n == 1:
+        return path[0, 0], path[0, 1]
+    nearest, best = 0, math.inf
+    for i in range(n):
+        d = math.hypot(path[i, 0] - px, path[i, 1] - py)
+        if d < best:
+            nearest, best = i, d
     remaining = lookahead
-    for i, seg in enumerate(lengths):
+    for i in range(nearest, n - 1):
+        ax, ay, bx, by = path[i, 0], path[i, 1], path[i + 1, 0], path[i + 1, 1]
+        seg = math.hypot(bx - ax, by - ay)
         if seg >= remaining:
-            (ax, ay), (bx, by) = points[i], points[i + 1]
             t = remaining / seg if seg > 0 else 0.0
             return ax + t * (bx - ax), ay + t * (by - ay)
         remaining -= seg
-    return float(path[-1, 0]), float(path[-1, 1])
+    return path[n - 1, 0], path[n - 1, 1]

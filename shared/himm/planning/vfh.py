@@ -31,6 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
+from numba import njit
 
 from himm.mapping.certainty import CELL_SIZE, I_PLUS, R_MIN
 from himm.mapping.grid import HistogramGrid
@@ -195,27 +196,39 @@ def sector_distance(a: int, b: int, n: int) -> int:
 
 
 def valleys(free: npt.NDArray[np.bool_]) -> list[tuple[int, int]]:
-    """Circular runs of free sectors as (start, length); [(0, n)] if all are free."""
+    """Circular runs of free sectors as (start, length); [(0, n)] if all are free.
+
+    The runs are listed from the first blocked sector on, around the circle."""
+    runs = _valley_runs(np.ascontiguousarray(free, dtype=np.bool_))
+    return [(int(start), int(length)) for start, length in runs]
+
+
+@njit(cache=True)
+def _valley_runs(free):  # pragma: no cover - compiled
+    """:func:`valleys` as an int64 array of (start, length) rows."""
     n = free.size
-    if free.all():
-        return [(0, n)]
-    if not free.any():
-        return []
-    first_blocked = int(np.argmin(free))
-    runs = []
-    k = 0
-    while k < n:
+    runs = np.empty((n, 2), dtype=np.int64)
+    first_blocked = -1
+    for k in range(n):
+        if not free[k]:
+            first_blocked = k
+            break
+    if first_blocked < 0:
+        runs[0, 0], runs[0, 1] = 0, n
+        return runs[:1]
+    count = 0
+    length = 0
+    for k in range(1, n + 1):  # from just past the first blocked sector, around to it
         idx = (first_blocked + k) % n
         if free[idx]:
-            start = idx
+            if length == 0:
+                runs[count, 0] = idx
+            length += 1
+        elif length > 0:
+            runs[count, 1] = length
+            count += 1
             length = 0
-            while k < n and free[(first_blocked + k) % n]:
-                length += 1
-                k += 1
-            runs.append((start, length))
-        else:
-            k += 1
-    return runs
+    return runs[:count]
 
 
 def choose_direction(free: npt.NDArray[np.bool_], target: float, params: VfhParams) -> float | None:

@@ -28,10 +28,10 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, replace
+from functools import lru_cache
 
 import numpy as np
 import numpy.typing as npt
-from numba import njit
 
 from himm.mapping.certainty import CELL_SIZE, I_PLUS
 from himm.mapping.grid import HistogramGrid
@@ -39,14 +39,14 @@ from himm.planning.protocol import Command, PlanRequest, RobotLimits, SectorHist
 from himm.planning.vfh import (
     AVOIDANCE_DISTANCE,
     VfhParams,
-    active_window,
     commanded_speed,
     sector_center,
     sector_distance,
     sector_of,
     valleys,
 )
-from himm.sensing.poses import Pose, wrap_angle
+from himm.planning.vfh_plus_window import WindowGeometry, window_pass
+from himm.sensing.poses import Pose
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -115,101 +115,42 @@ class VfhPlusParams:
             raise ValueError(f"tau_low ({self.tau_low}) must not exceed tau_high ({self.tau_high})")
 
 
-Window = tuple[FloatArray, FloatArray, FloatArray]
+def window_geometry(params: VfhPlusParams, horizon: float = math.inf, speed: float = 0.0) -> WindowGeometry:
+    """What VFH+'s window pass needs of ``params``: the enlargement, the sector centres,
+    the horizon [m] and the turning radius at ``speed`` [m/s] (``v / omega_max``)."""
+    p = params.base
+    return WindowGeometry(
+        window_cells=p.window_cells,
+        centers=_sector_centers(p.sectors, p.sector_width),
+        r_rs=params.robot_radius + params.safety_distance,
+        horizon=horizon,
+        turn_radius=speed / p.omega_max,
+    )
 
 
 def enlarged_histogram(
-    grid: HistogramGrid,
-    pose: Pose,
-    params: VfhPlusParams,
-    horizon: float = math.inf,
-    window: Window | None = None,
+    grid: HistogramGrid, pose: Pose, params: VfhPlusParams, horizon: float = math.inf
 ) -> FloatArray:
-    """Primary polar histogram H^p with cells enlarged by robot radius + safety distance.
-
-    Cells farther than ``horizon`` [m] are left out. ``window``: the active window at
-    ``pose`` (:func:`~himm.planning.vfh.active_window`) if the caller has it already.
-    """
-    p = params.base
-    cv, dx, dy = window if window is not None else active_window(grid, pose, p.window_cells)
-    occupied = (cv > 0) & (np.hypot(dx, dy) <= horizon)
-    if not occupied.any():
-        return np.zeros(p.sectors)
-    c = cv[occupied]
-    x, y = dx[occupied], dy[occupied]
-    d = np.hypot(x, y)
-    magnitude = plus_magnitudes(c, d, p.window_cells, grid.cell_size)
-    beta = np.mod(np.arctan2(y, x), 2.0 * math.pi)
-    r_rs = params.robot_radius + params.safety_distance
-    gamma = np.arcsin(np.minimum(1.0, r_rs / np.maximum(d, 1e-9)))
-    # Sector k (centre (k + 0.5) alpha) is hit when it lies within gamma of beta.
-    centers = (np.arange(p.sectors) + 0.5) * p.sector_width
-    return _enlarged_sum(centers, beta, gamma, magnitude)
-
-
-@njit(cache=True)
-def _enlarged_sum(centers, beta, gamma, magnitude):  # pragma: no cover - compiled
-    """``h[k] = sum of magnitude[i] over the cells i with |wrap(centers[k] - beta[i])| <= gamma[i]``.
-
-    The same arithmetic as the array form ``(hit * magnitude[:, None]).sum(axis=0)`` with
-    ``wrap(a) = (a + pi) % 2 pi - pi`` (for beta in [0, 2 pi], as ``np.mod`` gives it):
-    cells added in order, so the sums are the same to the last bit (a cell that misses
-    adds 0.0, which changes nothing), without the cells x sectors arrays in between.
-    """
-    out = np.zeros(centers.size)
-    two_pi = 2.0 * math.pi
-    for i in range(beta.size):
-        b, g, m = beta[i], gamma[i], magnitude[i]
-        for k in range(centers.size):
-            # x % 2 pi for x in (-pi, 3 pi) (centres and beta lie in [0, 2 pi]) without
-            # fmod: below 0 the remainder is x + 2 pi (the same addition % does), from
-            # 2 pi on x - 2 pi, exact (Sterbenz), as fmod is; else x itself.
-            x = centers[k] - b + math.pi
-            if x >= two_pi:
-                x -= two_pi
-            elif x < 0.0:
-                x += two_pi
-            if abs(x - math.pi) <= g:
-                out[k] += m
-    return out
+    """Primary polar histogram H^p at ``pose`` with cells enlarged by robot radius + safety
+    distance; cells farther than ``horizon`` [m] are left out."""
+    return window_pass(grid, pose, pose.yaw, window_geometry(params, horizon))[0]
 
 
 def turning_mask(
-    grid: HistogramGrid,
-    pose: Pose,
-    heading: float,
-    speed: float,
-    params: VfhPlusParams,
-    window: Window | None = None,
+    grid: HistogramGrid, pose: Pose, heading: float, speed: float, params: VfhPlusParams
 ) -> npt.NDArray[np.bool_]:
-    """Sectors reachable given the turning limits (True = reachable); ``window`` as in
-    :func:`enlarged_histogram`."""
-    p = params.base
-    n = p.sectors
-    radius = speed / p.omega_max
-    reachable = np.ones(n, dtype=bool)
-    if radius <= 1e-3:
-        return reachable  # a synchro-drive at rest turns on the spot
-    cv, dx, dy = window if window is not None else active_window(grid, pose, p.window_cells)
-    occupied = cv > 0
-    x, y = dx[occupied], dy[occupied]
-    if x.size == 0:
-        return reachable
-    r_rs = params.robot_radius + params.safety_distance
-    # Turning-circle centres, right (-90 deg) and left (+90 deg) of the heading.
-    right = (radius * math.cos(heading - math.pi / 2), radius * math.sin(heading - math.pi / 2))
-    left = (radius * math.cos(heading + math.pi / 2), radius * math.sin(heading + math.pi / 2))
-    rel = wrap_angle(np.arctan2(y, x) - heading)  # cell direction relative to the heading
-    limit_right, limit_left = -math.pi, math.pi
-    blocks_right = np.hypot(x - right[0], y - right[1]) < radius + r_rs
-    blocks_left = np.hypot(x - left[0], y - left[1]) < radius + r_rs
-    if np.any(blocks_right & (rel < 0)):
-        limit_right = float(rel[blocks_right & (rel < 0)].max())
-    if np.any(blocks_left & (rel > 0)):
-        limit_left = float(rel[blocks_left & (rel > 0)].min())
-    sector_rel = wrap_angle((np.arange(n) + 0.5) * p.sector_width - heading)
-    reachable &= (sector_rel >= limit_right) & (sector_rel <= limit_left)
-    return reachable
+    """Sectors reachable given the turning limits at ``speed`` [m/s] heading ``heading``
+    [rad] (True = reachable)."""
+    return window_pass(grid, pose, heading, window_geometry(params, speed=speed))[1]
+
+
+@lru_cache(maxsize=16)
+def _sector_centers(sectors: int, width: float) -> FloatArray:
+    """Direction of each sector's centre [rad], ``(k + 0.5) alpha`` (read-only, shared)."""
+    centers = np.arange(sectors, dtype=np.float64) + 0.5
+    centers *= width
+    centers.flags.writeable = False
+    return centers
 
 
 class VfhPlusPlanner:
@@ -236,12 +177,12 @@ class VfhPlusPlanner:
         pose, heading = request.pose, request.heading
         target = request.target_direction
         distance = math.hypot(request.target[0] - pose.x, request.target[1] - pose.y)
-        window = active_window(request.grid, pose, p.window_cells)  # once for both
-        primary = enlarged_histogram(request.grid, pose, params, request.horizon, window)
+        geometry = window_geometry(params, request.horizon, request.speed)
+        primary, reachable = window_pass(request.grid, pose, heading, geometry)
         self._binary = np.where(
             primary > params.tau_high, True, np.where(primary < params.tau_low, False, self._binary)
         )
-        masked = self._binary | ~turning_mask(request.grid, pose, heading, request.speed, params, window)
+        masked = self._binary | ~reachable
         shown = SectorHistogram(masked.astype(np.float64), 0.5)
         runs = valleys(~masked)
         if not runs:

@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from himm.mapping.grid import HistogramGrid
 from himm.planning.protocol import Command, PlanRequest
@@ -80,6 +82,23 @@ def test_valleys_wrap_around() -> None:
     assert valleys(free) == [(5, 8)]
     assert valleys(np.zeros(10, dtype=bool)) == []
     assert valleys(np.ones(10, dtype=bool)) == [(0, 10)]
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.booleans(), min_size=1, max_size=100))
+def test_valleys_are_the_maximal_free_runs_from_the_first_blocked_sector_on(bits: list[bool]) -> None:
+    free = np.array(bits)
+    n = free.size
+    runs = valleys(free)
+    if free.all():
+        assert runs == [(0, n)]
+        return
+    covered = [(start + i) % n for start, length in runs for i in range(length)]
+    assert sorted(covered) == list(np.flatnonzero(free))  # every free sector, once
+    for start, length in runs:  # maximal: blocked on both sides
+        assert not free[(start - 1) % n] and not free[(start + length) % n]
+    first = int(np.argmin(free))
+    assert [(start - first) % n for start, _ in runs] == sorted((start - first) % n for start, _ in runs)
 
 
 def test_free_space_steers_straight_at_the_goal_at_full_speed() -> None:
