@@ -18,6 +18,7 @@ same security). So the reaction measured through them is the bus's share alone.
 from __future__ import annotations
 
 import ctypes
+import logging
 import os
 import signal
 import sys
@@ -26,6 +27,7 @@ import threading
 from himm.wire import keys
 from himm.wire.messages import DriveCommand, GridDelta, SonarScan
 from himm_services.runtime.bus import Bus, Flow, Inbound
+from himm_services.runtime.process import use_realtime_priority
 from himm_services.runtime.settings import HimmSettings, load_settings
 
 ROBOT = "r1"
@@ -84,7 +86,10 @@ def main(argv: list[str] | None = None) -> int:
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     signal.signal(signal.SIGINT, lambda *_: stop.set())
-    relay(args[0], int(args[1]), load_settings(HimmSettings), stop)
+    settings = load_settings(HimmSettings)
+    # as the service it stands for runs (HIMM_REALTIME_PRIORITY), before the bus opens
+    use_realtime_priority(settings.realtime_priority, logging.getLogger(f"himm.relay.{args[0]}"))
+    relay(args[0], int(args[1]), settings, stop)
     return 0
 
 
