@@ -60,54 +60,35 @@ def window_pass(
     half = geometry.window_cells // 2
     cx, cy = math.floor(pose.x / s), math.floor(pose.y / s)
     states = grid.states(cx - half, cy - half, cx + half + 1, cy + half + 1)
-    radius = geometry.turn_radius
-    # Turning-circle centres, right (-90 deg) and left (+90 deg) of the heading.
-    right_x, right_y = radius * math.cos(heading - math.pi / 2), radius * math.sin(heading - math.pi / 2)
-    left_x, left_y = radius * math.cos(heading + math.pi / 2), radius * math.sin(heading + math.pi / 2)
     return _pass(
         states,
-        cx * s - pose.x,
-        cy * s - pose.y,
+        (cx * s - pose.x, cy * s - pose.y),
         s,
         (geometry.window_cells - 1) / 2.0 * s,
         geometry.r_rs,
         geometry.horizon,
         geometry.centers,
         heading,
-        radius,
-        right_x,
-        right_y,
-        left_x,
-        left_y,
+        geometry.turn_radius,
     )
 
 
 @njit(cache=True)
-def _pass(  # pragma: no cover - compiled
-    states,
-    base_x,
-    base_y,
-    s,
-    d_max,
-    r_rs,
-    horizon,
-    centers,
-    heading,
-    radius,
-    right_x,
-    right_y,
-    left_x,
-    left_y,
-):
+def _pass(states, base, s, d_max, r_rs, horizon, centers, heading, radius):  # pragma: no cover - compiled
     """The loop of :func:`window_pass` over a window of grid states (0 unknown, CV + 1).
 
-    Cell (row r, column c) lies at ``(base + (k - half + 0.5) s)`` from the robot centre
-    on each axis, as ``active_window`` has it. Per occupied cell: distance d (hypot),
-    direction a (atan2); within the horizon it adds ``m`` to every sector whose centre
-    lies within ``gamma = asin(min(1, r_rs / d))`` of a (the wrap as ``np.mod`` does it);
-    moving, a cell within ``radius + r_rs`` of a turning-circle centre bounds the
-    directions on its side (relative to the heading, wrapped to [-pi, pi)).
+    Cell (row r, column c) lies at ``base + (k - half + 0.5) s`` from the robot centre
+    on each axis (``base``: the corner of the robot's cell, relative to the robot), as
+    ``active_window`` has it. Per occupied cell: distance d (hypot), direction a
+    (atan2). Within the horizon it adds ``m`` to every sector whose centre lies within
+    ``gamma = asin(min(1, r_rs / d))`` of a (the wrap as ``np.mod`` does it). Moving,
+    a cell within ``radius + r_rs`` of a turning-circle centre bounds the directions on
+    its side (relative to the heading, wrapped to [-pi, pi)).
     """
+    base_x, base_y = base
+    # Turning-circle centres, right (-90 deg) and left (+90 deg) of the heading.
+    right_x, right_y = radius * math.cos(heading - math.pi / 2), radius * math.sin(heading - math.pi / 2)
+    left_x, left_y = radius * math.cos(heading + math.pi / 2), radius * math.sin(heading + math.pi / 2)
     n = centers.size
     w = states.shape[0]
     half = w // 2

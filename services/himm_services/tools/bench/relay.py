@@ -12,7 +12,8 @@ settings in the environment (``HIMM_ZENOH_*``, its identity when the bus is secu
 Each payload starts with the scan's number (8 bytes, little-endian) and is padded with
 zeros to ``OUT_BYTES``; the relays copy the number through in zenoh's callback, as the
 mapper and planner handle their inputs there, through the same :class:`Bus` (same QoS,
-same security). So the reaction measured through them is the bus's share alone.
+same security, and the same scheduler: ``HIMM_REALTIME_PRIORITY`` as the service it
+stands for). So the reaction measured through them is the bus's share alone.
 """
 
 from __future__ import annotations
