@@ -35,15 +35,11 @@ services:
   mapper:
     <<: *himm-service
     command: ["himm", "service", "mapper"]
-    # the reaction path under SCHED_FIFO (HIMM_REALTIME_PRIORITY); without the capability
-    # the service logs why and runs under the normal scheduler
-    cap_add: [SYS_NICE]
     environment:
       HIMM_ZENOH_MODE: client
       HIMM_ZENOH_CONNECT: tls/zenohd:7447
       HIMM_ZENOH_IDENTITY: /secrets/mapper
       HIMM_ROBOTS: ${HIMM_ROBOTS:-r1}
-      HIMM_REALTIME_PRIORITY: ${HIMM_REALTIME_PRIORITY:-20}
     healthcheck: &alive
       test: ["CMD", "himm", "health", "mapper"]
       interval: 10s
@@ -53,13 +49,11 @@ services:
   planner:
     <<: *himm-service
     command: ["himm", "service", "planner"]
-    cap_add: [SYS_NICE]
     environment:
       HIMM_ZENOH_MODE: client
       HIMM_ZENOH_CONNECT: tls/zenohd:7447
       HIMM_ZENOH_IDENTITY: /secrets/planner
       HIMM_ROBOTS: ${HIMM_ROBOTS:-r1}
-      HIMM_REALTIME_PRIORITY: ${HIMM_REALTIME_PRIORITY:-20}
       HIMM_PLANNER: ${HIMM_PLANNER:-vfh+}
       HIMM_GOAL_X_M: ${HIMM_GOAL_X_M:-3.0}
       HIMM_GOAL_Y_M: ${HIMM_GOAL_Y_M:-9.0}

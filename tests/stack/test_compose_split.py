@@ -42,8 +42,6 @@ def test_each_machine_runs_its_roles_services_with_himm_ups_settings(role: str) 
         env = {key: resolve(value) for key, value in service["environment"].items()}
         assert env == service_env(name, config), name
         assert set(env) <= set(environment_names(settings_class(name)))
-        # a real-time priority the container may not take would only be logged as refused
-        assert ("SYS_NICE" in service.get("cap_add", [])) == ("HIMM_REALTIME_PRIORITY" in env), name
         assert "zenohd" in service["depends_on"] and service["build"]["dockerfile"] == "deploy/Dockerfile"
         assert service["build"]["context"] == ".."  # the files sit in deploy/
     router = compose["services"]["zenohd"]

@@ -1,5 +1,4 @@
-"""`himm up` as a user runs it: it comes up (its reaction path under SCHED_FIFO when asked), a
-second stack on its ports is refused, Ctrl-C stops it."""
+"""`himm up` as a user runs it: it comes up, a second stack on its ports is refused, Ctrl-C stops it."""
 
 from __future__ import annotations
 
@@ -22,24 +21,12 @@ def himm(*args: str) -> list[str]:
     return [sys.executable, "-m", "himm_services.cli", *args]
 
 
-def scheduled(children: list[psutil.Process]) -> dict[str, int]:
-    """Each service's scheduling policy (its main thread's), by name (``... service NAME``)."""
-    out = {}
-    for child in children:
-        line = child.cmdline()
-        if "service" in line[:-1]:
-            out[line[line.index("service") + 1]] = os.sched_getscheduler(child.pid)
-    return out
-
-
 def test_himm_up_serves_refuses_a_second_stack_and_stops_on_ctrl_c(tmp_path: Path) -> None:
     zenoh_port, http_port = free_port(), free_port()
     ports = ["--zenoh-port", str(zenoh_port), "--http-port", str(http_port)]
     env = {k: v for k, v in os.environ.items() if not k.startswith("HIMM_")}
     stack = subprocess.Popen(
-        himm(
-            "up", *ports, "--data-dir", str(tmp_path / "a"), "--duration", "120", "--realtime-priority", "20"
-        ),
+        himm("up", *ports, "--data-dir", str(tmp_path / "a"), "--duration", "120"),
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         text=True,
@@ -57,15 +44,6 @@ def test_himm_up_serves_refuses_a_second_stack_and_stops_on_ctrl_c(tmp_path: Pat
         assert second.returncode == 2 and "in use" in second.stderr, second.stderr
         children = psutil.Process(stack.pid).children(recursive=True)
         assert len(children) >= 6  # the router and the five services
-        if os.geteuid() == 0:  # else each of the three logs the refusal and runs on normally
-            assert scheduled(children) == {
-                "router": os.SCHED_FIFO,
-                "mapper": os.SCHED_FIFO,
-                "planner": os.SCHED_FIFO,
-                "archive": os.SCHED_OTHER,
-                "drive-gateway": os.SCHED_OTHER,
-                "sonar-gateway": os.SCHED_OTHER,
-            }
         stack.send_signal(signal.SIGINT)
         out, _ = stack.communicate(timeout=30)
     finally:

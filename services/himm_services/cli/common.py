@@ -128,14 +128,6 @@ def port(text: str) -> int:
     return value
 
 
-def realtime_priority(text: str) -> int:
-    """A SCHED_FIFO priority 1..99, or 0 for the normal scheduler."""
-    value = _whole_number(text, minimum=0)
-    if value > 99:
-        raise argparse.ArgumentTypeError(f"expected a priority 0..99, got {value}")
-    return value
-
-
 def port_or_any(text: str) -> int:
     """A TCP port, or 0 for any free one."""
     return 0 if text.strip() == "0" else port(text)

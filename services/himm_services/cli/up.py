@@ -14,7 +14,6 @@ from himm_services.cli.common import (
     port,
     positive_float,
     positive_int,
-    realtime_priority,
 )
 
 
@@ -88,14 +87,6 @@ def add_parsers(commands: Subcommands) -> None:
         help="the security folder (default DATA_DIR/security; a split role's: the folder himm secure "
         "split made for this machine)",
     )
-    up.add_argument(
-        "--realtime-priority",
-        type=realtime_priority,
-        default=0,
-        metavar="N",
-        help="run the router, mapper and planner under SCHED_FIFO at priority N (1-99), as a robot's "
-        "computer runs its reaction path; needs root or CAP_SYS_NICE (default 0: the normal scheduler)",
-    )
     up.add_argument("--duration", type=positive_float, default=None, help="stop after this many seconds")
     up.set_defaults(handler=_up)
 
@@ -142,7 +133,6 @@ def _up(args: argparse.Namespace) -> int:
         role=args.role,
         fleet_endpoint=args.fleet,
         secrets_dir=str(args.secrets) if args.secrets is not None else None,
-        realtime_priority=args.realtime_priority,
     )
     if args.insecure:
         sys.stderr.write(

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import gc
 import logging
-import os
 import signal
 import sys
 import threading
@@ -93,33 +92,6 @@ class Runtime:
         return False
 
 
-def use_realtime_priority(priority: int, log: logging.Logger) -> bool:
-    """Put every thread of this process under SCHED_FIFO at ``priority`` (0: leave the
-    normal scheduler); threads started later inherit it (not with SCHED_RESET_ON_FORK,
-    which resets threads too). Call before the bus opens, so that zenoh's threads are
-    among them.
-
-    Why: on a quiet machine most of a scan's reaction was waiting to be scheduled, not
-    work. The normal scheduler may leave a woken service on the CPU of the process that
-    woke it until that one sleeps; a real-time thread runs on the first CPU free of other
-    real-time work. False (logged, and the service runs on normally) when refused."""
-    if priority <= 0:
-        return False
-    try:
-        for task in os.listdir("/proc/self/task"):
-            os.sched_setscheduler(int(task), os.SCHED_FIFO, os.sched_param(priority))
-    except (PermissionError, OSError) as exc:
-        log.warning(
-            "real-time priority %d refused (%s): running under the normal scheduler; it needs "
-            "root, CAP_SYS_NICE or an rtprio limit (docker: cap_add SYS_NICE)",
-            priority,
-            exc.strerror or exc,
-        )
-        return False
-    log.info("threads under SCHED_FIFO at priority %d", priority)
-    return True
-
-
 def setup_logging(level: str) -> None:
     logging.basicConfig(
         level=getattr(logging, level, logging.INFO),
@@ -154,7 +126,6 @@ def run_service(name: str, settings_cls: type[S], body: Callable[[S, Runtime], N
     # reaction path (they were the tail of the scan -> command latency).
     gc.collect()
     gc.freeze()
-    use_realtime_priority(settings.realtime_priority, runtime.log)
     from himm_services.runtime.bus import BusError
 
     try:

@@ -101,14 +101,6 @@ class HimmSettings(BaseSettings):
     robots: CommaList = Field(default_factory=lambda: ["r1"], description="robot ids this instance serves")
     status_period_s: float = Field(1.0, gt=0, description="interval between status messages [s]")
     log_level: Literal["DEBUG", "INFO", "WARNING", "ERROR"] = Field("INFO", description="log level")
-    realtime_priority: int = Field(
-        0,
-        ge=0,
-        le=99,
-        description="run every thread of the service under SCHED_FIFO at this priority (1-99; 0: the "
-        "normal scheduler), as a robot's reaction path runs; needs root or CAP_SYS_NICE, else the "
-        "service logs why and runs normally",
-    )
 
     @field_validator("zenoh_connect", "zenoh_listen", "robots", mode="before")
     @classmethod

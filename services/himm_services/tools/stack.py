@@ -31,8 +31,6 @@ SERVICE_MODULES = {
 }
 
 #: The order ``himm up`` starts them in (and stops them in reverse).
-#: The services between a scan and its command (``StackConfig.realtime_priority``).
-REALTIME_SERVICES = ("router", "mapper", "planner")
 START_ORDER = ("router", "archive", "mapper", "planner", "drive-gateway", "sonar-gateway")
 
 #: A split deployment (``himm up --role robot|fleet``): what runs on a robot's own
@@ -89,9 +87,6 @@ class StackConfig:
         fleet_endpoint: the fleet's router, where a robot's router connects (``tcp/`` or
             ``tls/HOST:PORT``; made ``tls/`` when secure).
         robot_names: the robots' ids when not r1..rN (a robot's computer serves its own).
-        realtime_priority: SCHED_FIFO priority of the services on the reaction path
-            (:data:`REALTIME_SERVICES`), as a robot's computer runs them; 0: the normal
-            scheduler for all.
     """
 
     course: str = "fig4"
@@ -111,7 +106,6 @@ class StackConfig:
     role: Literal["all", "robot", "fleet"] = "all"
     fleet_endpoint: str | None = None
     robot_names: tuple[str, ...] = ()
-    realtime_priority: int = 0
 
     @property
     def services(self) -> tuple[str, ...]:
@@ -250,7 +244,7 @@ COMPOSE_CONFIG = StackConfig(
 
 #: The split deployment's compose files (deploy/compose.robot.yml on a robot's computer,
 #: deploy/compose.fleet.yml on the fleet's machine), their folders from ``himm secure split``.
-ROBOT_COMPOSE_CONFIG = replace(COMPOSE_CONFIG, role="robot", realtime_priority=20)
+ROBOT_COMPOSE_CONFIG = replace(COMPOSE_CONFIG, role="robot")
 FLEET_COMPOSE_CONFIG = replace(COMPOSE_CONFIG, role="fleet")
 
 
@@ -286,8 +280,6 @@ def service_env(service: str, config: StackConfig) -> dict[str, str]:
             "HIMM_GOAL_X_M": repr(float(goal[0])),
             "HIMM_GOAL_Y_M": repr(float(goal[1])),
         }
-    if service in REALTIME_SERVICES and config.realtime_priority > 0:
-        env["HIMM_REALTIME_PRIORITY"] = str(config.realtime_priority)
     if service == "archive":
         env |= {
             "HIMM_DATA_DIR": config.data_dir,

@@ -36,13 +36,10 @@ def test_the_fleet_floor_is_fifty_robots_or_the_central_cost_per_robot() -> None
     assert not stack._meets(figures(reaction_p99_ms_one_robot=3.5))
 
 
-def step(
-    robots: int, central: float | None, bus: dict[str, float] | None = None, scheduler: str = "normal"
-) -> dict[str, object]:
+def step(robots: int, central: float | None, bus: dict[str, float] | None = None) -> dict[str, object]:
     out: dict[str, object] = {
         "robots": robots,
         "mode": "secured",
-        "scheduler": scheduler,
         "reaction_ms": {"p50": 2.0, "p99": 2.8, "samples": 250},
         "commands_share": 1.0,
         "scans_skipped": 0,
@@ -68,7 +65,7 @@ def test_the_summary_takes_the_central_cost_at_the_largest_fleet_and_the_medians
 
 def test_the_readme_table_shows_the_bus_alone_and_the_central_cost_per_robot() -> None:
     result = {
-        "steps": [step(1, 0.05, {"p50": 0.6, "p99": 1.2}, "SCHED_FIFO 20"), step(20, 0.0112)],
+        "steps": [step(1, 0.05, {"p50": 0.6, "p99": 1.2}), step(20, 0.0112)],
         "floors": stack.FLOORS,
         "course": "cluttered",
         "window_s": 15.0,
@@ -86,9 +83,6 @@ def test_the_readme_table_shows_the_bus_alone_and_the_central_cost_per_robot() -
         "insecure_bus_alone_p99_ms": 1.0,
         "secured_p50_ratio": 1.0,
         "secured_p99_ratio": 1.0,
-        "one_robot_scheduler": "SCHED_FIFO 20",
-        "normal_scheduler_reaction_p50_ms_one_robot": 2.4,
-        "normal_scheduler_reaction_p99_ms_one_robot": 3.6,
         "max_realtime_robots": 20,
         "insecure_max_realtime_robots": 20,
         "central_cores_per_robot": 0.0112,
@@ -98,7 +92,6 @@ def test_the_readme_table_shows_the_bus_alone_and_the_central_cost_per_robot() -
     text = stack.readme_section(result)
     header, _, first, second = text.splitlines()[:4]
     assert "bus alone p50 / p99 [ms]" in header and "central cores per robot" in header
-    assert "| secured | SCHED_FIFO 20 | 1 |" in first and "| 0.6 / 1.2 |" in first and "| 0.0500 |" in first
-    assert "| secured | normal | 20 |" in second and "| 0.0112 |" in second
-    assert "under SCHED_FIFO 20" in text and "normal scheduler 2.4 / 3.6 ms" in text
+    assert "| 0.6 / 1.2 |" in first and "| 0.0500 |" in first
+    assert "| 0.0112 |" in second
     assert "services' share 70% / 57%" in text and ">= 99% of the commands" in text

@@ -28,7 +28,7 @@ def test_the_readme_has_its_generated_sections_filled() -> None:
     assert "<!-- himm:bench-mapper -->\n| HIMM mapper" in text
     assert "<!-- himm:eval-nav -->\n| planner" in text
     assert "<!-- himm:eval-maps -->\n| mode | mapper" in text
-    assert "<!-- himm:bench-stack -->\n| bus | scheduler | robots" in text
+    assert "<!-- himm:bench-stack -->\n| bus | robots" in text
     assert "<!-- himm:eval-person -->\n| planner | thresholds" in text
     assert "<!-- himm:bench-archive -->\n| request" in text
     assert "<!-- himm:chaos -->\n| fault | injected" in text

@@ -12,14 +12,12 @@ settings in the environment (``HIMM_ZENOH_*``, its identity when the bus is secu
 Each payload starts with the scan's number (8 bytes, little-endian) and is padded with
 zeros to ``OUT_BYTES``; the relays copy the number through in zenoh's callback, as the
 mapper and planner handle their inputs there, through the same :class:`Bus` (same QoS,
-same security, and the same scheduler: ``HIMM_REALTIME_PRIORITY`` as the service it
-stands for). So the reaction measured through them is the bus's share alone.
+same security). So the reaction measured through them is the bus's share alone.
 """
 
 from __future__ import annotations
 
 import ctypes
-import logging
 import os
 import signal
 import sys
@@ -28,7 +26,6 @@ import threading
 from himm.wire import keys
 from himm.wire.messages import DriveCommand, GridDelta, SonarScan
 from himm_services.runtime.bus import Bus, Flow, Inbound
-from himm_services.runtime.process import use_realtime_priority
 from himm_services.runtime.settings import HimmSettings, load_settings
 
 ROBOT = "r1"
@@ -87,10 +84,7 @@ def main(argv: list[str] | None = None) -> int:
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     signal.signal(signal.SIGINT, lambda *_: stop.set())
-    settings = load_settings(HimmSettings)
-    # as the service it stands for runs (HIMM_REALTIME_PRIORITY), before the bus opens
-    use_realtime_priority(settings.realtime_priority, logging.getLogger(f"himm.relay.{args[0]}"))
-    relay(args[0], int(args[1]), settings, stop)
+    relay(args[0], int(args[1]), load_settings(HimmSettings), stop)
     return 0
 
 

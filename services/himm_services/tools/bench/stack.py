@@ -31,13 +31,6 @@
   ``repeats`` times each, interleaved (secured, insecure, secured, ...) so that a
   machine getting busier hurts both alike; the figures are the medians, and the
   overhead is the ratio secured / insecure of those medians, in the same run.
-* **scheduler**: with one robot, the reaction path (router, mapper, planner, and the
-  relays standing in for them) runs under SCHED_FIFO at :data:`ONE_ROBOT_PRIORITY`, as
-  a robot's computer runs it (``himm up --realtime-priority``); each repeat also runs
-  the secured stack under the normal scheduler, for comparison. The fleets run under
-  the normal scheduler: the simulated robots share the same two cores, and real-time
-  central services would take the cores from them (their scans fall behind), which
-  says nothing of a fleet whose robots are elsewhere.
 
 Everything runs on loopback on free ports; each step starts a fresh stack.
 """
@@ -75,8 +68,6 @@ FLOORS = {
     "secured_p99_ratio": 1.25,
 }
 MODES = ("secured", "insecure")
-#: SCHED_FIFO priority of the reaction path in the one-robot runs (0 would be the normal scheduler).
-ONE_ROBOT_PRIORITY = 20
 REALTIME_P99_MS = 20.0
 #: Share of the expected commands a real-time fleet must get.
 REALTIME_COMMANDS = 0.99
@@ -216,11 +207,9 @@ def measure(
     with_archive: bool = True,
     secure: bool = True,
     sizes: dict[str, int] | None = None,
-    realtime_priority: int = 0,
 ) -> dict[str, Any]:
-    """Start a stack with ``robots`` robots (secured or not; the reaction path at
-    ``realtime_priority``, 0 the normal scheduler), measure over ``window`` seconds,
-    stop it. ``sizes`` gets the median payload sizes the probe saw [bytes]."""
+    """Start a stack with ``robots`` robots (secured or not), measure over ``window``
+    seconds, stop it. ``sizes`` gets the median payload sizes the probe saw [bytes]."""
     config = StackConfig(
         course="cluttered",
         robots=robots,
@@ -229,7 +218,6 @@ def measure(
         data_dir=data_dir,
         api_token="bench-token",
         secure=secure,
-        realtime_priority=realtime_priority,
     )
     services = tuple(s for s in START_ORDER if s != "archive" or (with_archive and _has_archive()))
     supervisor = Supervisor(config, services=services)
@@ -263,7 +251,6 @@ def measure(
     return {
         "robots": robots,
         "mode": "secured" if secure else "insecure",
-        "scheduler": _scheduler(realtime_priority),
         "reaction_ms": {
             "p50": _round(_percentile(latencies, 50)),
             "p99": _round(p99),
@@ -290,18 +277,12 @@ def measure(
 
 
 def measure_bus(
-    warmup: float,
-    window: float,
-    data_dir: str,
-    sizes: dict[str, int],
-    secure: bool = True,
-    realtime_priority: int = 0,
+    warmup: float, window: float, data_dir: str, sizes: dict[str, int], secure: bool = True
 ) -> dict[str, Any]:
     """The bus alone: a router as the stack runs it (secured or not) and three relay
     processes (gateway -> mapper -> planner, :mod:`~himm_services.tools.bench.relay`)
     carrying payloads of ``sizes`` [bytes]; the reaction from the probe's view, as in
-    :func:`measure`. The router and the relays for the mapper and the planner run at
-    ``realtime_priority``, as the services they stand for."""
+    :func:`measure`."""
     config = StackConfig(
         course="cluttered",
         robots=1,
@@ -310,7 +291,6 @@ def measure_bus(
         data_dir=data_dir,
         api_token="bench-token",
         secure=secure,
-        realtime_priority=realtime_priority,
     )
     supervisor = Supervisor(config, services=("router",))
     supervisor.start()
@@ -378,10 +358,6 @@ def _relay_cpu(relays: list[subprocess.Popen[bytes]]) -> list[float]:
     return out
 
 
-def _scheduler(priority: int) -> str:
-    return f"SCHED_FIFO {priority}" if priority > 0 else "normal"
-
-
 def _has_archive() -> bool:
     try:
         import himm_services.archive.service  # noqa: F401
@@ -416,47 +392,22 @@ def run(
         # or "p99" is just the single worst event.
         ones: dict[str, list[dict[str, Any]]] = {mode: [] for mode in MODES}
         buses: dict[str, list[dict[str, Any]]] = {mode: [] for mode in MODES}
-        normal: list[dict[str, Any]] = []  # secured, one robot, the normal scheduler
         one_window = max(window, 40.0)
         one_s = warmup + one_window + GRACE_S
-        most_s = (2 * len(MODES) + 1) * repeats * one_s + len(MODES) * sum(
-            warmup + window + GRACE_S for _ in steps[1:]
-        )
+        most_s = len(MODES) * (2 * repeats * one_s + sum(warmup + window + GRACE_S for _ in steps[1:]))
         with progress.bar(most_s, "bench stack (at most)") as bar:
             for i in range(repeats):
                 for mode in MODES:
                     secure = mode == "secured"
                     sizes: dict[str, int] = dict(DEFAULT_SIZES)
                     folder = str(Path(tmp) / f"{mode}-1-{i}")
-                    ones[mode].append(
-                        measure(
-                            1,
-                            warmup,
-                            one_window,
-                            folder,
-                            secure=secure,
-                            sizes=sizes,
-                            realtime_priority=ONE_ROBOT_PRIORITY,
-                        )
-                    )
+                    ones[mode].append(measure(1, warmup, one_window, folder, secure=secure, sizes=sizes))
                     bar.update(one_s)
                     folder = str(Path(tmp) / f"{mode}-bus-{i}")
-                    buses[mode].append(
-                        measure_bus(
-                            warmup,
-                            one_window,
-                            folder,
-                            sizes,
-                            secure=secure,
-                            realtime_priority=ONE_ROBOT_PRIORITY,
-                        )
-                    )
+                    buses[mode].append(measure_bus(warmup, one_window, folder, sizes, secure=secure))
                     ones[mode][-1]["bus_alone"] = buses[mode][-1]
                     bar.update(one_s)
-                normal.append(measure(1, warmup, one_window, str(Path(tmp) / f"normal-1-{i}")))
-                bar.update(one_s)
             results += [r for i in range(repeats) for mode in MODES for r in [ones[mode][i]]]
-            results += normal
             for mode in MODES:
                 for robots in steps[1:]:
                     result = measure(
@@ -466,10 +417,8 @@ def run(
                     bar.update(warmup + window + GRACE_S)
                     if not result["realtime"]:
                         break
-    fleets = [r for r in results if r["robots"] > 1]
     summary = {
-        mode: _summary(ones[mode], buses[mode], ones[mode] + [r for r in fleets if r["mode"] == mode])
-        for mode in MODES
+        mode: _summary(ones[mode], buses[mode], [r for r in results if r["mode"] == mode]) for mode in MODES
     }
     sec, ins = summary["secured"], summary["insecure"]
     figures = {
@@ -492,9 +441,6 @@ def run(
         "insecure_central_cores_per_robot": ins["central_cores_per_robot"],
         "secured_p50_ratio": _ratio(sec["p50"], ins["p50"]),
         "secured_p99_ratio": _ratio(sec["p99"], ins["p99"]),
-        "one_robot_scheduler": _scheduler(ONE_ROBOT_PRIORITY),
-        "normal_scheduler_reaction_p50_ms_one_robot": _median_of(normal, "p50"),
-        "normal_scheduler_reaction_p99_ms_one_robot": _median_of(normal, "p99"),
     }
     return {
         "benchmark": "stack",
@@ -536,11 +482,6 @@ def _summary(
     }
 
 
-def _median_of(runs: list[dict[str, Any]], q: str) -> float | None:
-    values = [r["reaction_ms"][q] for r in runs if r["reaction_ms"][q] is not None]
-    return _round(statistics.median(values)) if values else None
-
-
 def _share(reaction: float | None, bus: float | None) -> float | None:
     """(reaction - bus alone) / reaction: the services' own part of the reaction."""
     return None if reaction is None or bus is None or not reaction else round((reaction - bus) / reaction, 3)
@@ -577,7 +518,6 @@ def readme_section(result: dict[str, Any]) -> str:
         rows.append(
             [
                 step["mode"],
-                step.get("scheduler", "normal"),
                 step["robots"],
                 step["reaction_ms"]["p50"],
                 step["reaction_ms"]["p99"],
@@ -595,7 +535,6 @@ def readme_section(result: dict[str, Any]) -> str:
         markdown_table(
             [
                 "bus",
-                "scheduler",
                 "robots",
                 "reaction p50 [ms]",
                 "reaction p99 [ms]",
@@ -619,19 +558,14 @@ def readme_section(result: dict[str, Any]) -> str:
         "over the robots (the simulated robots' gateways are left out: they stand in for the robots). "
         f"On `{result['course']}`, {result['window_s']:.0f} s per step (40 s with one robot), "
         f"{result['machine']['cpus']} CPUs; the probe's CPU and the rest of the machine's are in cores. "
-        f"One robot {result['repeats']} times per bus, interleaved, the reaction path (router, mapper, "
-        f"planner, and the relays standing in for them) under {result['one_robot_scheduler']} as a "
-        "robot's computer runs it (`himm up --realtime-priority`); the fleets under the normal "
-        "scheduler, beside the simulated robots. Medians secured p50 "
+        f"One robot {result['repeats']} times per bus, interleaved: medians secured p50 "
         f"{result['reaction_p50_ms_one_robot']} / p99 {result['reaction_p99_ms_one_robot']} ms (bus "
         f"alone {result['bus_alone_p50_ms']} / {result['bus_alone_p99_ms']} ms, services' share "
         f"{_percent(result['services_share_p50'])} / {_percent(result['services_share_p99'])}), insecure "
         f"{result['insecure_reaction_p50_ms_one_robot']} / "
         f"{result['insecure_reaction_p99_ms_one_robot']} ms (bus alone "
         f"{result['insecure_bus_alone_p50_ms']} / {result['insecure_bus_alone_p99_ms']} ms): "
-        f"secured / insecure {result['secured_p50_ratio']} (p50), {result['secured_p99_ratio']} (p99); "
-        f"secured under the normal scheduler {result['normal_scheduler_reaction_p50_ms_one_robot']} / "
-        f"{result['normal_scheduler_reaction_p99_ms_one_robot']} ms. "
+        f"secured / insecure {result['secured_p50_ratio']} (p50), {result['secured_p99_ratio']} (p99). "
         f"Largest real-time fleet: secured {result['max_realtime_robots']}, insecure "
         f"{result['insecure_max_realtime_robots']}; central cores per robot (secured, "
         f"{result['central_cores_per_robot_at']} robots): {result['central_cores_per_robot']}. "
