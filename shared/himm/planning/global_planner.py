@@ -222,7 +222,9 @@ def _astar(blocked, sx, sy, gx, gy):  # pragma: no cover - compiled
 
 def carrot(path: FloatArray, position: tuple[float, float], lookahead: float) -> tuple[float, float]:
     """The point ``lookahead`` metres along ``path`` beyond the path point nearest ``position``
-    (the first of equally near ones)."""
+    (the first of equally near ones). ValueError for a path without points."""
+    if len(path) == 0:
+        raise ValueError("a carrot needs a path with at least one point")
     x, y = _carrot(
         np.ascontiguousarray(path, dtype=np.float64), float(position[0]), float(position[1]), lookahead
     )

@@ -207,7 +207,7 @@ def valleys(free: npt.NDArray[np.bool_]) -> list[tuple[int, int]]:
 def _valley_runs(free):  # pragma: no cover - compiled
     """:func:`valleys` as an int64 array of (start, length) rows."""
     n = free.size
-    runs = np.empty((n, 2), dtype=np.int64)
+    runs = np.empty((max(n, 1), 2), dtype=np.int64)  # no sectors: the one empty run (0, 0)
     first_blocked = -1
     for k in range(n):
         if not free[k]:

@@ -82,6 +82,7 @@ def test_valleys_wrap_around() -> None:
     assert valleys(free) == [(5, 8)]
     assert valleys(np.zeros(10, dtype=bool)) == []
     assert valleys(np.ones(10, dtype=bool)) == [(0, 10)]
+    assert valleys(np.zeros(0, dtype=bool)) == [(0, 0)]  # no sectors at all: one empty run
 
 
 @settings(max_examples=300, deadline=None)

@@ -122,6 +122,10 @@ def test_carrot_walks_along_the_path() -> None:
     assert carrot(path, (0.0, 0.0), 0.5) == (0.5, 0.0)
     assert carrot(path, (0.9, 0.1), 1.5) == pytest.approx((1.0, 1.0))
     assert carrot(path, (0.0, 0.0), 1.5) == pytest.approx((1.0, 0.5))
+    assert carrot(path, (5.0, 5.0), 9.0) == (1.0, 1.0)  # past its end: the last point
+    assert carrot(path[:1], (3.0, 3.0), 1.0) == (0.0, 0.0)
+    with pytest.raises(ValueError, match="at least one point"):
+        carrot(path[:0], (0.0, 0.0), 1.0)
 
 
 def test_himm_sim_prints_the_summary_and_exits_zero(tmp_path) -> None:
