@@ -48,10 +48,19 @@ def wait_for(predicate: Callable[[], object], timeout: float = 10.0, step: float
 
 
 class BusMapper:
-    """A mapper on a real zenoh session (peer, listening on ``port``)."""
+    """A mapper's delta stream on a real zenoh session (peer, listening on ``port``): a
+    delta per :meth:`step` (none when nothing changed) and the stream's snapshots; the
+    coalesced stream (what the archive replicates), or with ``coalesced=False`` the scan
+    stream (what a planner or a bridge replicates)."""
 
     def __init__(
-        self, port: int, robot: str = "r1", map_id: str = "m1", readings_seed: int = 0, token: bool = True
+        self,
+        port: int,
+        robot: str = "r1",
+        map_id: str = "m1",
+        readings_seed: int = 0,
+        token: bool = True,
+        coalesced: bool = True,
     ) -> None:
         self.robot = robot
         self.map_id = map_id
@@ -60,9 +69,14 @@ class BusMapper:
             "mapper",
         )
         self.bus.__enter__()
-        self.publisher = self.bus.publisher(keys.grid_delta_key(robot), GridDelta, Flow.MAP)
+        if coalesced:
+            delta_key, self.snapshot_key = keys.grid_coalesced_delta_key, keys.grid_coalesced_snapshot_key
+        else:
+            delta_key, self.snapshot_key = keys.grid_delta_key, keys.grid_snapshot_key
+        flow = Flow.COALESCED if coalesced else Flow.MAP
+        self.publisher = self.bus.publisher(delta_key(robot), GridDelta, flow)
         self.queries: Inbox[zenoh.Query] = Inbox()
-        self.bus.queryable(keys.grid_snapshot_key(robot), self.queries)
+        self.bus.queryable(self.snapshot_key(robot), self.queries)
         self.token: zenoh.LivelinessToken | None = None
         if token:
             self.declare_token()
@@ -144,7 +158,7 @@ class BusMapper:
             if not self.answering:
                 query.drop()
                 continue
-            key = keys.grid_snapshot_key(self.robot)
+            key = self.snapshot_key(self.robot)
             reply_many(query, [(key, chunk) for chunk in self.snapshot()])
             self.snapshots_served += 1
 

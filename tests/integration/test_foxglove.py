@@ -101,7 +101,7 @@ def read_mcap(path: Path) -> tuple[dict[str, str], dict[str, list[bytes]]]:
 def test_a_foxglove_client_sees_every_channel_and_gets_its_messages(
     subprotocol: str, zenoh_port: int, tmp_path: Path
 ) -> None:
-    mapper = BusMapper(zenoh_port, robot=ROBOT)
+    mapper = BusMapper(zenoh_port, robot=ROBOT, coalesced=False)
     client = HimmSettings(zenoh_mode="client", zenoh_connect=[f"tcp/127.0.0.1:{zenoh_port}"])
     stop = threading.Event()
     lines: list[str] = []
@@ -189,7 +189,7 @@ def next_message(ws, subscription: int) -> bytes:
 
 
 def test_the_command_as_a_user_runs_it(zenoh_port: int, tmp_path: Path) -> None:
-    mapper = BusMapper(zenoh_port, robot=ROBOT)
+    mapper = BusMapper(zenoh_port, robot=ROBOT, coalesced=False)
     try:
         endpoint = f"tcp/127.0.0.1:{zenoh_port}"
         args = [

@@ -10,6 +10,7 @@ import sys
 
 import pytest
 
+from himm_services.mapper.service import COALESCED_PERIOD_S
 from himm_services.tools.chaos.network import unavailable
 
 pytestmark = pytest.mark.slow
@@ -46,8 +47,8 @@ def test_the_fleet_bench_measures_the_fleets_cost_per_robot(tmp_path) -> None:
         assert step["restarts"] == 0
         assert step["fleet_router_cpu_share"] > 0 and step["archive_cpu_share"] > 0
         assert step["robot_router_cpu_share"] > 0
-        # every robot's grid deltas reach the archive (a scan every 160 ms each)
-        assert step["deltas_per_s"] > 0.5 * step["robots"] / 0.160
+        # every robot's coalesced grid deltas reach the archive (one a period each)
+        assert step["deltas_per_s"] > 0.5 * step["robots"] / COALESCED_PERIOD_S
     slope = result["per_robot_slope"]
     assert slope["fleet_router_cpu_share"] is not None
     assert result["fleet_cores_per_robot"] == round(

@@ -25,6 +25,7 @@ import httpx
 import pytest
 from stack_support import stack_config, wait_until_online
 
+from himm_services.mapper.service import COALESCED_PERIOD_S
 from himm_services.tools.stack import START_ORDER
 from himm_services.tools.up import Supervisor
 
@@ -273,7 +274,8 @@ def test_the_map_shows_the_cells_where_the_api_has_them(page: Page, tmp_path: Pa
     seq1 = cells_doc(page.api, "/robots/r1/map/live/cells")["seq"]
     rate = (end[0] - start[0]) / ((end[1] - start[1]) / 1000)
     print(f"live view: {rate:.2f} frames/s while the map took {seq1 - seq0} deltas")
-    assert seq1 - seq0 >= 10 and rate >= 2.0, (rate, seq1 - seq0)
+    # the archive's map took (coalesced) deltas all along: 2.5 a second
+    assert seq1 - seq0 >= 0.8 * 5.0 / COALESCED_PERIOD_S and rate >= 2.0, (rate, seq1 - seq0)
     shot(console, tmp_path, "live-map.png")
 
 

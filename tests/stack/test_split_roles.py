@@ -151,8 +151,9 @@ def moving_since(probe: Probe, stamp_ns: int) -> bool:
 
 
 def robot_grid(probe: Probe) -> GridReplica | None:
-    """The robot's own grid, from its mapper's snapshot (through both routers)."""
-    snapshot = fetch_snapshot(probe.bus, "r1", timeout_s=5.0)
+    """The robot's own grid, from its mapper's snapshot (through both routers), numbered
+    as the coalesced stream the archive follows."""
+    snapshot = fetch_snapshot(probe.bus, "r1", timeout_s=5.0, coalesced=True)
     if snapshot is None:
         return None
     replica = GridReplica("r1")

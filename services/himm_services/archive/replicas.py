@@ -11,7 +11,10 @@
   version with the same cells as the map's current one is not stored: the repository
   says so and the core counts it as ``versions_unchanged``).
 * :class:`ArchiveWorker` wires the core to a :class:`~himm_services.runtime.bus.Bus`: a wildcard
-  subscriber on ``himm/*/grid/delta``, a liveliness subscriber on
+  subscriber on ``himm/*/grid/coalesced/delta`` (the mapper's coalesced stream, at most a
+  delta a period per robot, and its snapshots: the archive does not need every scan's
+  delta, and a fleet's router and archive then carry a fraction of them), a liveliness
+  subscriber on
   ``himm/*/alive/mapper`` (with history), snapshot queries (a thread of their own puts
   each snapshot's chunks together, :func:`~himm_services.runtime.snapshot_fetch.fetch_snapshot`)
   whose whole snapshots come back through the same inbox, the archive's own liveliness
@@ -677,7 +680,7 @@ class ArchiveWorker:
         bus = self.bus
         session = bus.session
         assert session is not None, "open the bus first"
-        bus.subscribe(keys.grid_delta_key(ALL_ROBOTS), "grid_delta", self.inbox)
+        bus.subscribe(keys.grid_coalesced_delta_key(ALL_ROBOTS), "grid_coalesced_delta", self.inbox)
         inbox = self.inbox
 
         def on_alive(sample: zenoh.Sample) -> None:
@@ -755,7 +758,7 @@ class ArchiveWorker:
             except ValueError:
                 key_robot = None
             if key_robot != delta.robot_id:
-                self.core.counters.add("malformed_grid_delta")
+                self.core.counters.add(f"malformed_{item.topic}")
                 return
             self.core.on_delta(delta, now)
         elif isinstance(item, SnapshotReply):
@@ -777,7 +780,9 @@ class ArchiveWorker:
                 continue
             robot, query = item
             try:
-                snapshot = fetch_snapshot(self.bus, robot, timeout_s=self.core.snapshot_timeout_s)
+                snapshot = fetch_snapshot(
+                    self.bus, robot, timeout_s=self.core.snapshot_timeout_s, coalesced=True
+                )
                 if snapshot is not None:
                     self.inbox.offer(SnapshotReply(robot, query, snapshot))
             except Exception as exc:  # noqa: BLE001 - a failed query is an unanswered one

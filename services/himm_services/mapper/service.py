@@ -3,10 +3,18 @@
 Subscribes to the sonar scans of the robots it serves and applies every reading as it
 arrives (in firing order, from the sensor pose the gateway measured at its firing
 instant), on zenoh's network thread as the scan arrives (no hand-off to another
-thread on the reaction path). After each scan it publishes a :class:`GridDelta` numbered within this
-process's ``map_id`` (a restarted mapper starts a new map, so replicas resync); it
-answers snapshot queries on ``himm/{robot}/grid/snapshot`` and declares a liveliness
-token per robot. A snapshot is answered as a sequence of replies, one
+thread on the reaction path). Each grid has two delta streams
+(:mod:`himm.mapping.streams`), numbered within this process's ``map_id`` (a restarted
+mapper starts a new map, so replicas resync):
+
+* after each scan, a :class:`GridDelta` on ``himm/{robot}/grid/delta`` (the planner's);
+* every ``coalesced_period_s``, if the grid changed, one delta of every cell changed
+  since the last on ``himm/{robot}/grid/coalesced/delta`` (the archive's), put from the
+  service's own loop, off the reaction path.
+
+It answers snapshot queries on ``himm/{robot}/grid/snapshot`` and
+``himm/{robot}/grid/coalesced/snapshot`` (each numbered as its stream) and declares a
+liveliness token per robot. A snapshot is answered as a sequence of replies, one
 :class:`GridSnapshot` chunk of at most 224 tiles (< 1 MiB) each, so a map of any size
 can be fetched.
 """
@@ -14,6 +22,7 @@ can be fetched.
 from __future__ import annotations
 
 import threading
+import time
 import uuid
 from dataclasses import dataclass, field
 
@@ -23,30 +32,47 @@ from pydantic import Field
 
 from himm.mapping.certainty import HimmParams
 from himm.mapping.grid import HistogramGrid
-from himm.mapping.replica import delta_since
-from himm.mapping.snapshots import snapshot_chunks, snapshot_of
+from himm.mapping.snapshots import snapshot_chunks
+from himm.mapping.streams import DeltaStream
 from himm.wire import keys
 from himm.wire.messages import GridDelta, GridSnapshot, SonarScan
 from himm_services.runtime.bus import Bus, Flow, Inbound, Inbox, TypedPublisher, reply_many
 from himm_services.runtime.process import Runtime, run_service
 from himm_services.runtime.settings import HimmSettings
 
+#: Default period of the coalesced delta stream [s]: the archive's map is at most this
+#: old; 2.5 Hz keeps the console's live view (fed from the archive) above its 2 Hz floor.
+COALESCED_PERIOD_S = 0.4
+
 
 class MapperSettings(HimmSettings):
     cell_size_m: float = Field(0.10, gt=0, description="histogram-grid cell size [m]")
     gro: bool = Field(True, description="the Growth Rate Operator on increments")
+    coalesced_period_s: float = Field(
+        COALESCED_PERIOD_S,
+        gt=0,
+        le=60,
+        description="period of the coalesced grid deltas (the archive's) [s]",
+    )
 
 
 @dataclass
 class RobotMap:
     robot: str
     grid: HistogramGrid
+    #: A delta after every scan, and its publisher.
+    scan_stream: DeltaStream
     publisher: TypedPublisher[GridDelta]
-    point: int
-    seq: int = 0
+    #: At most one delta a period, and its publisher.
+    coalesced: DeltaStream
+    coalesced_publisher: TypedPublisher[GridDelta]
     last_stamp_ns: int = 0
     scans: int = 0
     stats: dict[str, int] = field(default_factory=dict)
+
+
+#: Snapshot queryable topic -> which of a robot's streams it is numbered as.
+SNAPSHOT_STREAMS = {"grid_snapshot": "scan_stream", "grid_coalesced_snapshot": "coalesced"}
 
 
 class Mapper:
@@ -63,8 +89,14 @@ class Mapper:
         self.maps: dict[str, RobotMap] = {}
         for robot in settings.robots:
             grid = HistogramGrid(params)
-            pub = bus.publisher(keys.grid_delta_key(robot), GridDelta, Flow.MAP)
-            self.maps[robot] = RobotMap(robot, grid, pub, grid.checkpoint())
+            self.maps[robot] = RobotMap(
+                robot,
+                grid,
+                DeltaStream(grid, robot, self.map_id),
+                bus.publisher(keys.grid_delta_key(robot), GridDelta, Flow.MAP),
+                DeltaStream(grid, robot, self.map_id),
+                bus.publisher(keys.grid_coalesced_delta_key(robot), GridDelta, Flow.COALESCED),
+            )
 
     def on_scan(self, inbound: Inbound) -> None:
         scan = self.bus.decode(inbound, SonarScan)
@@ -77,33 +109,42 @@ class Mapper:
         result = state.grid.apply(scan.x_m, scan.y_m, scan.theta_rad, scan.range_m)
         self.bus.counters.add("readings_applied", result.applied)
         self.bus.counters.add("readings_rejected", result.rejected)
-        state.seq += 1
         state.scans += 1
         state.last_stamp_ns = scan.stamp_ns
-        delta, state.point = delta_since(
-            state.grid, state.point, state.robot, self.map_id, state.seq, scan.stamp_ns
-        )
-        state.publisher.put(delta)
+        state.publisher.put(state.scan_stream.next_delta(scan.stamp_ns))
 
-    def snapshot(self, robot: str) -> list[GridSnapshot]:
-        """The chunks of ``robot``'s snapshot now, under a fresh snapshot id."""
+    def coalesce(self) -> None:
+        """Put each robot's coalesced delta, if its grid changed since the last one."""
+        due: list[tuple[TypedPublisher[GridDelta], GridDelta]] = []
+        with self.lock:
+            for state in self.maps.values():
+                if state.coalesced.pending():
+                    due.append((state.coalesced_publisher, state.coalesced.next_delta(state.last_stamp_ns)))
+        for publisher, delta in due:  # in seq order: only this thread puts them
+            publisher.put(delta)
+
+    def snapshot(self, robot: str, topic: str = "grid_snapshot") -> list[GridSnapshot]:
+        """The chunks of ``robot``'s snapshot now, numbered as the stream of the snapshot
+        ``topic`` (a key of :data:`SNAPSHOT_STREAMS`), under a fresh snapshot id."""
         state = self.maps[robot]
+        stream: DeltaStream = getattr(state, SNAPSHOT_STREAMS[topic])
         with self.lock:
             self._snapshot_ids += 1
             snapshot_id = self._snapshot_ids
-            snapshot = snapshot_of(state.grid, robot, self.map_id, state.seq, state.last_stamp_ns)
+            snapshot = stream.snapshot()
         return snapshot_chunks(snapshot, snapshot_id)
 
     def on_query(self, query: zenoh.Query) -> None:
         asked = zenoh.KeyExpr(str(query.key_expr))
         answers: list[tuple[str, GridSnapshot]] = []
         for robot in self.maps:
-            key = keys.grid_snapshot_key(robot)
-            if asked.intersects(zenoh.KeyExpr(key)):
-                chunks = self.snapshot(robot)
-                self.bus.counters.add("snapshots_served")
-                self.bus.counters.add("snapshot_chunks_served", len(chunks))
-                answers.extend((key, chunk) for chunk in chunks)
+            for topic in SNAPSHOT_STREAMS:
+                key = keys.TOPICS[topic].template.format(robot=robot)
+                if asked.intersects(zenoh.KeyExpr(key)):
+                    chunks = self.snapshot(robot, topic)
+                    self.bus.counters.add("snapshots_served")
+                    self.bus.counters.add("snapshot_chunks_served", len(chunks))
+                    answers.extend((key, chunk) for chunk in chunks)
         reply_many(query, answers)
 
 
@@ -112,7 +153,7 @@ def warm_up(settings: MapperSettings) -> None:
     a delta and a snapshot, so that every compiled kernel is compiled or loaded from
     numba's cache now, not in the middle of the first real scans."""
     grid = HistogramGrid(HimmParams(cell_size=settings.cell_size_m, gro=settings.gro))
-    point = grid.checkpoint()
+    stream = DeltaStream(grid, "warm-up", "warm-up")
     for step in range(400):  # new tiles, then the same ones each epoch until the journal compacts
         origins = np.arange(0.0, 60.0, 6.0) + min(step, 8) * 60.0
         n = origins.size
@@ -120,8 +161,9 @@ def warm_up(settings: MapperSettings) -> None:
         for array in readings:
             array.flags.writeable = False  # as decoded from the bus: read-only views
         grid.apply(*readings)
-        _, point = delta_since(grid, point, "warm-up", "warm-up", step + 1, 0)
-    snapshot_chunks(snapshot_of(grid, "warm-up", "warm-up", 400, 0), 1)
+        if stream.pending():
+            stream.next_delta(0)
+    snapshot_chunks(stream.snapshot(), 1)
 
 
 def serve(settings: MapperSettings, runtime: Runtime) -> None:
@@ -139,16 +181,21 @@ def serve(settings: MapperSettings, runtime: Runtime) -> None:
             bus.subscribe(keys.sonar_scan_key(robot), "sonar_scan", on_scan)
             bus.liveliness_token(robot)
         bus.queryable(keys.grid_snapshot_key("*"), queries)  # type: ignore[arg-type]
+        bus.queryable(keys.grid_coalesced_snapshot_key("*"), queries)  # type: ignore[arg-type]
         status = {r: bus.status_publisher(r) for r in settings.robots}
         runtime.log.info("mapping as map %s", mapper.map_id)
         runtime.settled()
+        next_coalesced = time.monotonic() + settings.coalesced_period_s
         while not runtime.stopping.is_set():
-            query = queries.take(timeout=0.05)
+            query = queries.take(timeout=max(0.0, min(0.05, next_coalesced - time.monotonic())))
             if query is not None:
                 mapper.on_query(query)
+            if time.monotonic() >= next_coalesced:
+                next_coalesced += settings.coalesced_period_s
+                mapper.coalesce()
             if runtime.status_due(settings.status_period_s):
                 for robot, publish in status.items():
-                    publish("ok", f"map {mapper.map_id}, {mapper.maps[robot].seq} deltas")
+                    publish("ok", f"map {mapper.map_id}, {mapper.maps[robot].scan_stream.seq} deltas")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -43,6 +43,7 @@ class Flow(Enum):
     SENSOR = "sensor"  # sonar scans: high priority, express, drop rather than block
     POSE = "pose"  # odometry, simulator truth: high priority, batched (not express), drop
     MAP = "map"  # grid deltas, histograms: data priority, express (on the reaction path), drop
+    COALESCED = "coalesced"  # coalesced grid deltas: data priority, batched (not express), drop
     CONTROL = "control"  # goals: must not be lost, block briefly rather than drop
     STATUS = "status"  # status: background
 
@@ -54,6 +55,8 @@ _QOS = {
     # cross each link (and the router) in a few frames instead of one frame each.
     Flow.POSE: (zenoh.Priority.DATA_HIGH, False, zenoh.CongestionControl.DROP),
     Flow.MAP: (zenoh.Priority.DATA, True, zenoh.CongestionControl.DROP),
+    # One per robot a period, for the archive: a fleet's robots' deltas may share frames.
+    Flow.COALESCED: (zenoh.Priority.DATA, False, zenoh.CongestionControl.DROP),
     Flow.CONTROL: (zenoh.Priority.INTERACTIVE_HIGH, True, zenoh.CongestionControl.BLOCK),
     Flow.STATUS: (zenoh.Priority.BACKGROUND, False, zenoh.CongestionControl.DROP),
 }

@@ -1,6 +1,7 @@
 """Fetching a robot's grid snapshot from its mapper: one query, many chunk replies.
 
-The mapper answers a get on ``himm/{robot}/grid/snapshot`` with the chunks of one
+The mapper answers a get on ``himm/{robot}/grid/snapshot`` (or, numbered as the
+coalesced delta stream, ``himm/{robot}/grid/coalesced/snapshot``) with the chunks of one
 snapshot (:class:`~himm.wire.messages.GridSnapshot`, each < 1 MiB); a
 :class:`~himm.mapping.snapshots.SnapshotAssembler` checks them and puts them back
 together. Blocking (up to the query's timeout): call it on a helper thread, never on a
@@ -29,13 +30,16 @@ def fetch_snapshot(
     *,
     timeout_s: float = SNAPSHOT_TIMEOUT_S,
     max_tiles: int = DEFAULT_MAX_TILES,
+    coalesced: bool = False,
 ) -> Snapshot | None:
     """The first snapshot of ``robot`` that arrives whole, or None (none answered, or
-    none was complete and consistent when the query ended)."""
+    none was complete and consistent when the query ended); numbered as the coalesced
+    delta stream if ``coalesced``, else as the scan stream."""
     assembler = SnapshotAssembler(robot, max_tiles=max_tiles)
+    key = keys.grid_coalesced_snapshot_key(robot) if coalesced else keys.grid_snapshot_key(robot)
     found = None
     try:
-        for chunk in bus.get(keys.grid_snapshot_key(robot), GridSnapshot, timeout=timeout_s):
+        for chunk in bus.get(key, GridSnapshot, timeout=timeout_s):
             found = assembler.add(chunk, time.monotonic())
             if found is not None:
                 break

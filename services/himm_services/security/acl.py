@@ -10,7 +10,8 @@ role               writes
 =================  ===========================================================
 sonar-gateway      ``sonar/scan``
 drive-gateway      ``odom``, ``sim/truth``, ``drive/state``
-mapper             ``grid/delta``; the ``grid/snapshot`` queryable and replies
+mapper             ``grid/delta``, ``grid/coalesced/delta``; the ``grid/snapshot``
+                   and ``grid/coalesced/snapshot`` queryables and replies
 planner            ``drive/cmd``, ``vfh/histogram``, ``goal/active``
 archive            ``goal`` (its REST writes)
 ros2               ``goal`` (goals from ROS 2: RViz's "2D Goal Pose")
@@ -67,7 +68,11 @@ REPLAY_TOPICS = ("sonar_scan", "odometry", "sim_truth", "grid_delta", "vfh_histo
 ROLES: dict[str, Role] = {
     "sonar-gateway": Role(puts=("sonar_scan",), service="sonar-gateway"),
     "drive-gateway": Role(puts=("odometry", "sim_truth", "drive_state"), service="drive-gateway"),
-    "mapper": Role(puts=("grid_delta",), queryables=("grid_snapshot",), service="mapper"),
+    "mapper": Role(
+        puts=("grid_delta", "grid_coalesced_delta"),
+        queryables=("grid_snapshot", "grid_coalesced_snapshot"),
+        service="mapper",
+    ),
     "planner": Role(puts=("drive_cmd", "vfh_histogram", "goal_active"), service="planner"),
     "archive": Role(puts=("goal",), service="archive"),
     "ros2": Role(puts=("goal",), service="ros2"),

@@ -6,7 +6,8 @@
   snapshots; :mod:`~himm.mapping.kernels` its compiled update loops;
 * :mod:`~himm.mapping.reference` -- the rule in plain Python, the kernels' reference;
 * :mod:`~himm.mapping.snapshots` -- snapshots as bounded chunks, and their assembler;
-* :mod:`~himm.mapping.replica` -- a grid kept from sequenced deltas and snapshots.
+* :mod:`~himm.mapping.replica` -- a grid kept from sequenced deltas and snapshots;
+* :mod:`~himm.mapping.streams` -- the numbered delta streams (every scan, coalesced) of a grid.
 
 May import: himm.sensing, himm.wire.
 """

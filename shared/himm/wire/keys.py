@@ -46,6 +46,8 @@ __all__ = [
     "drive_state_key",
     "goal_active_key",
     "goal_key",
+    "grid_coalesced_delta_key",
+    "grid_coalesced_snapshot_key",
     "grid_delta_key",
     "grid_snapshot_key",
     "odom_key",
@@ -72,15 +74,18 @@ class Topic(NamedTuple):
     message: type[Message]
 
 
-#: Topic name -> (key template, message class). The grid snapshot is a queryable:
-#: a get on its key is answered with the GridSnapshot chunks of one snapshot, one
-#: reply each.
+#: Topic name -> (key template, message class). The grid snapshots are queryables:
+#: a get on the key is answered with the GridSnapshot chunks of one snapshot, one
+#: reply each. A grid has two delta streams, each with its snapshot: a delta after every
+#: scan, and the coalesced one (at most one a period; :mod:`himm.mapping.streams`).
 TOPICS: Mapping[str, Topic] = MappingProxyType(
     {
         "sonar_scan": Topic(f"{PREFIX}/{{robot}}/sonar/scan", SonarScan),
         "odometry": Topic(f"{PREFIX}/{{robot}}/odom", Odometry),
         "grid_delta": Topic(f"{PREFIX}/{{robot}}/grid/delta", GridDelta),
         "grid_snapshot": Topic(f"{PREFIX}/{{robot}}/grid/snapshot", GridSnapshot),
+        "grid_coalesced_delta": Topic(f"{PREFIX}/{{robot}}/grid/coalesced/delta", GridDelta),
+        "grid_coalesced_snapshot": Topic(f"{PREFIX}/{{robot}}/grid/coalesced/snapshot", GridSnapshot),
         "vfh_histogram": Topic(f"{PREFIX}/{{robot}}/vfh/histogram", PolarHistogram),
         "drive_cmd": Topic(f"{PREFIX}/{{robot}}/drive/cmd", DriveCommand),
         "goal": Topic(f"{PREFIX}/{{robot}}/goal", Goal),
@@ -143,6 +148,17 @@ def grid_delta_key(robot: str) -> str:
 def grid_snapshot_key(robot: str) -> str:
     """``himm/{robot}/grid/snapshot``: the queryable answering with GridSnapshot chunks."""
     return _key("grid_snapshot", robot)
+
+
+def grid_coalesced_delta_key(robot: str) -> str:
+    """``himm/{robot}/grid/coalesced/delta``: GridDelta messages of the coalesced stream."""
+    return _key("grid_coalesced_delta", robot)
+
+
+def grid_coalesced_snapshot_key(robot: str) -> str:
+    """``himm/{robot}/grid/coalesced/snapshot``: the queryable answering with the coalesced
+    stream's GridSnapshot chunks."""
+    return _key("grid_coalesced_snapshot", robot)
 
 
 def vfh_histogram_key(robot: str) -> str:

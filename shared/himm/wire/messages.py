@@ -511,9 +511,12 @@ class Odometry(Message):
 
 @dataclass(frozen=True, eq=False, slots=True)
 class GridDelta(Message):
-    """Cells of the histogram grid changed since the previous delta of the same map.
+    """Cells of the histogram grid changed since the previous delta of the same stream.
 
-    Topic ``himm/{robot}/grid/delta``. Cell (ix, iy) covers
+    Topics ``himm/{robot}/grid/delta`` (the scan stream: a delta after every scan) and
+    ``himm/{robot}/grid/coalesced/delta`` (the coalesced stream: at most one a period,
+    every cell changed since its previous one); each stream is numbered on its own.
+    Cell (ix, iy) covers
     ``[ix*s, (ix+1)*s) x [iy*s, (iy+1)*s)`` of the map frame, s = cell_size_m.
     0 <= n <= 1_048_576 cells.
 
@@ -521,7 +524,8 @@ class GridDelta(Message):
         robot_id: robot whose map this is.
         map_id: one mapper session's map (1..64 of [A-Za-z0-9_-]); a new map_id means
             the mapper restarted and replicas must resync from a snapshot.
-        seq: delta number within map_id: 1, 2, 3, ... consecutively (uint64, >= 1).
+        seq: delta number within map_id and stream: 1, 2, 3, ... consecutively
+            (uint64, >= 1).
         stamp_ns: instant of the newest reading included [ns].
         frame_id: frame of the grid (normally "map").
         cell_size_m: side of a square cell [m]; finite, > 0.
@@ -563,12 +567,13 @@ SNAPSHOT_CHUNK_BYTES = 1024 * 1024
 class GridSnapshot(Message):
     """One chunk of a snapshot of the grid (version 2): a bounded part of every known tile.
 
-    A snapshot is the reply stream of the ``himm/{robot}/grid/snapshot`` queryable: the
+    A snapshot is the reply stream of the ``himm/{robot}/grid/snapshot`` queryable (or,
+    numbered as the coalesced stream, ``himm/{robot}/grid/coalesced/snapshot``): the
     mapper answers one query with ``chunks`` replies, chunk 0 .. chunks-1, all with the
     same ``map_id``, ``snapshot_id``, ``seq``, header and ``total_tiles``. Each carries
     0..224 whole 64 x 64-cell tiles, so an encoded chunk stays under 1 MiB whatever the
-    map's size. Applying the deltas seq+1, seq+2, ... of the same map_id to the
-    reassembled tiles reproduces the mapper's grid. Fields as in :class:`GridDelta`,
+    map's size. Applying the deltas seq+1, seq+2, ... of the same map_id and stream to
+    the reassembled tiles reproduces the mapper's grid. Fields as in :class:`GridDelta`,
     except:
 
     Attributes:

@@ -32,8 +32,14 @@ def test_each_service_writes_exactly_its_own_topics() -> None:
     assert keys.goal_active_key("r1") in planner["put"]  # ... it says which one it drives to
     mapper = writes_of(acl, "mapper")
     assert keys.grid_delta_key("r1") in mapper["put"] and not any("drive" in k for k in mapper["put"])
-    assert mapper["declare_queryable"] == {keys.grid_snapshot_key("*")}  # as the mapper declares it
-    assert mapper["reply"] == {keys.grid_snapshot_key("r1"), keys.grid_snapshot_key("r2")}
+    assert keys.grid_coalesced_delta_key("r2") in mapper["put"]
+    # as the mapper declares them: both streams' snapshots
+    assert mapper["declare_queryable"] == {keys.grid_snapshot_key("*"), keys.grid_coalesced_snapshot_key("*")}
+    assert mapper["reply"] == {
+        key(robot)
+        for key in (keys.grid_snapshot_key, keys.grid_coalesced_snapshot_key)
+        for robot in ("r1", "r2")
+    }
     assert writes_of(acl, "sonar-gateway")["put"] >= {keys.sonar_scan_key("r1"), keys.sonar_scan_key("r2")}
     assert keys.sim_truth_key("r1") in writes_of(acl, "drive-gateway")["put"]
     assert keys.drive_state_key("r2") in writes_of(acl, "drive-gateway")["put"]

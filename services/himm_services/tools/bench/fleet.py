@@ -16,7 +16,8 @@ the window:
   the fleet router's share per robot over it, both measured in the same window;
 * ``deltas_per_s``: grid deltas the archive applied per second (the traffic the fleet's
   router carried: zenoh routes to the fleet only what the fleet subscribes to, the
-  archive's grid deltas, statuses and liveliness, not the robots' scans or commands);
+  coalesced grid deltas (one a robot a period while its map changes), robot states,
+  statuses and liveliness, not the robots' scans, per-scan deltas or commands);
 * ``other_cpu_share``: everything else on the machine (the robots' services share its
   cores here; on real robots they would not);
 * ``fleet_cores_per_robot``: the two slopes together, what one more robot costs the
@@ -37,6 +38,7 @@ from typing import Any
 import httpx
 import psutil
 
+from himm_services.mapper.service import COALESCED_PERIOD_S
 from himm_services.tools import progress
 from himm_services.tools.bench import machine
 from himm_services.tools.chaos.network import unavailable
@@ -48,8 +50,6 @@ COURSE = "cluttered"
 FIRST_INDEX = 150
 
 
-#: A simulated robot's scan period [s]: a grid delta each.
-SCAN_PERIOD_S = 0.160
 #: What one more robot may cost the fleet's machine at most [cores] (the performance
 #: issue's floor for the central services when the simulated robots fill the machine).
 FLOOR_CORES_PER_ROBOT = 0.01
@@ -84,13 +84,13 @@ def _all_online(client: httpx.Client, robots: int) -> bool:
     return sum(1 for r in listed if r["online"]) >= robots
 
 
-def _deltas_flowing(client: httpx.Client, robots: int, probe_s: float = 1.0) -> bool:
-    """Whether the archive takes at least half the robots' grid deltas (one a scan each)
-    over ``probe_s`` [s]."""
+def _deltas_flowing(client: httpx.Client, robots: int, probe_s: float = 3.0) -> bool:
+    """Whether the archive takes at least half the robots' coalesced grid deltas (one a
+    period each while the robots drive) over ``probe_s`` [s]."""
     before = _metric(client, "himm_archive_deltas_applied_total")
     time.sleep(probe_s)
     after = _metric(client, "himm_archive_deltas_applied_total")
-    return after - before >= 0.5 * robots * probe_s / SCAN_PERIOD_S
+    return after - before >= 0.5 * robots * probe_s / COALESCED_PERIOD_S
 
 
 def measure(robots: int, window: float, root: Path, startup_timeout: float = 180.0) -> dict[str, Any]:
@@ -252,7 +252,8 @@ def readme_section(result: dict[str, Any]) -> str:
     return (
         table + "\n" + note + "CPU share: CPU seconds per wall second (100% = one core), over "
         f"{result['steps'][0]['window_s']} s windows while the robots drive the {result['course']} course "
-        "(or stand at its goal, still scanning: a grid delta per scan either way). The rest of the "
+        "(or stand at its goal, still scanning; the archive takes each robot's coalesced grid deltas, "
+        f"one every {COALESCED_PERIOD_S:g} s while its map changes). The rest of the "
         f"machine is the robots' own services, on this machine's {result['machine']['cpus']} cores here, "
         "and whatever else ran beside the bench.\n"
     )

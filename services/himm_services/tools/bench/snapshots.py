@@ -43,6 +43,7 @@ from himm.mapping.certainty import HimmParams
 from himm.mapping.grid import HistogramGrid
 from himm.mapping.replica import GridReplica
 from himm.mapping.snapshots import Snapshot, same_tiles, snapshot_chunks, snapshot_of
+from himm.mapping.streams import DeltaStream
 from himm.wire import codec, keys
 from himm.wire.messages import SNAPSHOT_TILE
 from himm_services.mapper.service import Mapper, MapperSettings
@@ -86,8 +87,10 @@ def serve(settings: dict[str, Any], width_m: float, height_m: float) -> None:
     with Bus(mapper_settings, "mapper") as bus:
         mapper = Mapper(mapper_settings, bus)
         mapper.map_id = "bench"
-        mapper.maps[ROBOT].grid = grid
-        mapper.maps[ROBOT].seq = 1
+        state = mapper.maps[ROBOT]
+        state.grid = grid
+        state.scan_stream = DeltaStream(grid, ROBOT, mapper.map_id)
+        state.scan_stream.next_delta(0)  # seq 1 (nothing changed since the map was built)
         queries: Inbox[zenoh.Query] = Inbox(maxlen=16)
         bus.queryable(keys.grid_snapshot_key("*"), queries)  # type: ignore[arg-type]
         bus.liveliness_token(ROBOT)

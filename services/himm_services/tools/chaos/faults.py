@@ -40,6 +40,7 @@ def writers(robot: str) -> dict[str, str]:
         keys.sonar_scan_key(robot): "sonar-gateway",
         keys.odom_key(robot): "drive-gateway",
         keys.grid_delta_key(robot): "mapper",
+        keys.grid_coalesced_delta_key(robot): "mapper",
         keys.vfh_histogram_key(robot): "planner",
         keys.drive_cmd_key(robot): "planner",
         keys.goal_key(robot): "operator",
@@ -138,25 +139,32 @@ def flood(target: Target, messages: int = 20_000) -> dict[str, Any]:
 
 
 def forged_deltas(target: Target) -> dict[str, Any]:
-    """Well-formed grid deltas no mapper made: far ahead, at the end of the seq space,
-    and from another map; the replicas must drop them and keep in sync."""
+    """Well-formed grid deltas no mapper made, on both delta streams (the planner's and
+    the archive's): far ahead, at the end of the seq space, and from another map; the
+    replicas must drop them and keep in sync."""
+    streams = (
+        (keys.grid_snapshot_key(target.robot), keys.grid_delta_key(target.robot)),
+        (keys.grid_coalesced_snapshot_key(target.robot), keys.grid_coalesced_delta_key(target.robot)),
+    )
+    forged = 0
     with target.bus("mapper") as bus:
-        # The first chunk says the map and seq to forge against; its first tile a cell.
-        snap = next(bus.get(keys.grid_snapshot_key(target.robot), GridSnapshot, timeout=5.0), None)
-        if snap is None:
-            return {"forged": 0, "reason": "no snapshot to forge from"}
-        publisher = bus._session().declare_publisher(keys.grid_delta_key(target.robot))
-        cells = (snap.tiles[:1].astype(np.int64) * SNAPSHOT_TILE).astype(np.int32)
-        values = np.zeros(len(cells), dtype=np.uint8)
-        forged = [
-            GridDelta(target.robot, snap.map_id, snap.seq + 1000, 0, "map", 0.1, cells, values),
-            GridDelta(target.robot, snap.map_id, 2**64 - 1, 0, "map", 0.1, cells, values),
-            GridDelta(target.robot, FOREIGN_MAP, snap.seq + 1, snap.seq, "map", 0.1, cells, values),
-        ]
-        for delta in forged:
-            publisher.put(codec.encode(delta))
+        for snapshot_key, delta_key in streams:
+            # The first chunk says the map and seq to forge against; its first tile a cell.
+            snap = next(bus.get(snapshot_key, GridSnapshot, timeout=5.0), None)
+            if snap is None:
+                return {"forged": forged, "reason": f"no snapshot on {snapshot_key} to forge from"}
+            publisher = bus._session().declare_publisher(delta_key)
+            cells = (snap.tiles[:1].astype(np.int64) * SNAPSHOT_TILE).astype(np.int32)
+            values = np.zeros(len(cells), dtype=np.uint8)
+            for delta in (
+                GridDelta(target.robot, snap.map_id, snap.seq + 1000, 0, "map", 0.1, cells, values),
+                GridDelta(target.robot, snap.map_id, 2**64 - 1, 0, "map", 0.1, cells, values),
+                GridDelta(target.robot, FOREIGN_MAP, snap.seq + 1, snap.seq, "map", 0.1, cells, values),
+            ):
+                publisher.put(codec.encode(delta))
+                forged += 1
         time.sleep(0.2)  # let the puts leave before the session closes
-    return {"forged": len(forged)}
+    return {"forged": forged}
 
 
 def absurd_goals(target: Target) -> dict[str, Any]:
