@@ -23,7 +23,9 @@
   real processes that only republish (:mod:`~himm_services.tools.bench.relay`): a
   "gateway" puts a scan-sized payload every 160 ms, a "mapper" republishes it at the
   size of a delta, a "planner" that at the size of a command (the median sizes the
-  probe saw in the stack's run). ``services_share`` = (reaction - bus alone) /
+  probe saw in the stack's run; the deltas' during its warm-up only, from a session
+  closed before the window, so that the probe adds no subscriber to the reaction
+  path). ``services_share`` = (reaction - bus alone) /
   reaction, of the medians (p50 and p99): the part of the reaction that is the
   services' own work and scheduling.
 * **secured and insecure**: the stack runs as ``himm up`` runs it, mutual TLS with
@@ -84,18 +86,28 @@ class _Probe:
     """Scans and commands as they arrive, matched by the scan's stamp (or, for the relays
     of the bus-alone run, by the number their payloads start with)."""
 
-    def __init__(self, config: StackConfig, raw: bool = False, deltas: bool = True) -> None:
+    def __init__(self, config: StackConfig, raw: bool = False) -> None:
         self.inbox: Inbox[Inbound] = Inbox(maxlen=1_000_000)
         self.raw = raw
+        self.config = config
         self.sizes: dict[str, list[int]] = {topic: [] for topic in DEFAULT_SIZES}
         self.bus = Bus(config.client_settings(), "bench")
         self.bus.__enter__()
         self.bus.subscribe(keys.sonar_scan_key("*"), "sonar_scan", self.inbox)
         self.bus.subscribe(keys.drive_cmd_key("*"), "drive_cmd", self.inbox)
         if not raw:
-            if deltas:  # only for their sizes (the bus-alone run's payloads): the router's work
-                self.bus.subscribe(keys.grid_delta_key("*"), "grid_delta", self.inbox)
             self.bus.subscribe("himm/*/status/sonar-gateway", "status", self.inbox)
+
+    def sample_delta_sizes(self, seconds: float) -> None:
+        """Take the sizes of the deltas for ``seconds`` (the bus-alone run's payloads),
+        from a session of its own, closed before the measurement: a subscriber to the
+        deltas would wake this process as each delta goes to the planner, and the
+        router would send it one more copy, neither of which the stack does."""
+        sizes: Inbox[Inbound] = Inbox(maxlen=100_000)
+        with Bus(self.config.client_settings(), "bench") as bus:
+            bus.subscribe(keys.grid_delta_key("*"), "grid_delta", sizes)
+            self.collect(seconds)
+        self.sizes["grid_delta"] += [len(inbound.payload) for inbound in sizes.drain(100_000)]
 
     def collect(self, seconds: float) -> tuple[list[float], dict[str, int], dict[str, int], int]:
         """Reaction latencies [ms], commands and scans per robot, scans skipped, over a window.
@@ -145,8 +157,6 @@ class _Probe:
                     latencies.append(t - sent)
                     commands[cmd[0]] = commands.get(cmd[0], 0) + 1
                     self.sizes["drive_cmd"].append(len(inbound.payload))
-            elif inbound.topic == "grid_delta":
-                self.sizes["grid_delta"].append(len(inbound.payload))
             elif now < deadline:
                 status = self.bus.decode(inbound, ServiceStatus)
                 if status is not None:
@@ -222,7 +232,7 @@ def measure(
     services = tuple(s for s in START_ORDER if s != "archive" or (with_archive and _has_archive()))
     supervisor = Supervisor(config, services=services)
     supervisor.start()
-    probe = _Probe(config, deltas=sizes is not None)
+    probe = _Probe(config)
     try:
         stop = threading.Event()
 
@@ -231,7 +241,10 @@ def measure(
                 supervisor.poll()
 
         threading.Thread(target=keep, daemon=True).start()
-        probe.collect(warmup)
+        if sizes is not None:
+            probe.sample_delta_sizes(warmup)
+        else:
+            probe.collect(warmup)
         cpu0, busy0, own0, t0 = _cpu(supervisor), _machine_busy(), _own_cpu(), time.monotonic()
         latencies, commands, scans, skipped = probe.collect(window)
         cpu1, busy1, own1 = _cpu(supervisor), _machine_busy(), _own_cpu()
