@@ -23,9 +23,9 @@
   real processes that only republish (:mod:`~himm_services.tools.bench.relay`): a
   "gateway" puts a scan-sized payload every 160 ms, a "mapper" republishes it at the
   size of a delta, a "planner" that at the size of a command (the median sizes the
-  probe saw in the stack's run; the deltas' during its warm-up only, from a session
-  closed before the window, so that the probe adds no subscriber to the reaction
-  path). ``services_share`` = (reaction - bus alone) /
+  probe saw in the stack's run; the deltas' just after its window, from a session of
+  their own, so that the probe adds no subscriber to the reaction path while it
+  measures). ``services_share`` = (reaction - bus alone) /
   reaction, of the medians (p50 and p99): the part of the reaction that is the
   services' own work and scheduling.
 * **secured and insecure**: the stack runs as ``himm up`` runs it, mutual TLS with
@@ -78,6 +78,8 @@ SCAN_PERIOD = relay.SCAN_PERIOD
 CENTRAL = ("router", "mapper", "planner", "archive")
 #: After the window, commands for scans seen in it are still taken this long [s].
 GRACE_S = 0.5
+#: After the window, the deltas' sizes are sampled this long [s] (the stack still running).
+SIZE_SAMPLE_S = 3.0
 #: Payload sizes [bytes] for the bus-alone run when the stack's run saw none.
 DEFAULT_SIZES = {"sonar_scan": 1100, "grid_delta": 300, "drive_cmd": 100}
 
@@ -100,13 +102,13 @@ class _Probe:
 
     def sample_delta_sizes(self, seconds: float) -> None:
         """Take the sizes of the deltas for ``seconds`` (the bus-alone run's payloads),
-        from a session of its own, closed before the measurement: a subscriber to the
-        deltas would wake this process as each delta goes to the planner, and the
+        after the measurement and from a session of its own: a subscriber to the deltas
+        during it would wake this process as each delta goes to the planner, and the
         router would send it one more copy, neither of which the stack does."""
         sizes: Inbox[Inbound] = Inbox(maxlen=100_000)
         with Bus(self.config.client_settings(), "bench") as bus:
             bus.subscribe(keys.grid_delta_key("*"), "grid_delta", sizes)
-            self.collect(seconds)
+            time.sleep(seconds)  # the stack runs on meanwhile: a sampling window, not a wait
         self.sizes["grid_delta"] += [len(inbound.payload) for inbound in sizes.drain(100_000)]
 
     def collect(self, seconds: float) -> tuple[list[float], dict[str, int], dict[str, int], int]:
@@ -241,14 +243,13 @@ def measure(
                 supervisor.poll()
 
         threading.Thread(target=keep, daemon=True).start()
-        if sizes is not None:
-            probe.sample_delta_sizes(warmup)
-        else:
-            probe.collect(warmup)
+        probe.collect(warmup)
         cpu0, busy0, own0, t0 = _cpu(supervisor), _machine_busy(), _own_cpu(), time.monotonic()
         latencies, commands, scans, skipped = probe.collect(window)
         cpu1, busy1, own1 = _cpu(supervisor), _machine_busy(), _own_cpu()
         elapsed = time.monotonic() - t0
+        if sizes is not None:
+            probe.sample_delta_sizes(SIZE_SAMPLE_S)
         stop.set()
     finally:
         probe.close()
