@@ -10,7 +10,7 @@ from conftest import free_port
 from himm.mapping.grid import HistogramGrid
 from himm.mapping.replica import delta_since, snapshot_of
 from himm.wire import codec, keys
-from himm.wire.messages import DriveCommand, Goal, Odometry
+from himm.wire.messages import DriveCommand, Goal, Odometry, PolarHistogram
 from himm_services.planner.service import Planner, PlannerSettings
 from himm_services.runtime.bus import Bus, Inbound, Inbox
 
@@ -151,3 +151,58 @@ def test_odometry_taken_at_every_watch_stays_fresh_across_a_long_gap_between_del
             # a steady odometry stream is never judged stale, whatever the deltas do
             assert time.monotonic() - plan.odom_at <= settings.stale_after_s
         assert delta_command() == "vfh+"
+
+
+def test_the_polar_histogram_waits_for_the_service_thread_after_the_command() -> None:
+    """A cycle puts its command at once; its polar histogram (as much work as a command)
+    is left for the service's thread, which puts it after OFF_PATH_DELAY_S, numbered as
+    the command and computed from the cycle's pose."""
+    port = free_port()
+    common = {
+        "zenoh_insecure": True,
+        "robots": ["r1"],
+        "goal_x_m": 3.0,
+        "goal_y_m": 0.0,
+        "histogram_hz": 100.0,
+    }
+    settings = PlannerSettings(zenoh_mode="peer", zenoh_listen=[f"tcp/127.0.0.1:{port}"], **common)
+    monitor_settings = PlannerSettings(zenoh_mode="peer", zenoh_connect=[f"tcp/127.0.0.1:{port}"], **common)
+    with Bus(settings, "planner") as bus, Bus(monitor_settings, "monitor") as monitor:
+        planner = Planner(settings, bus, Inbox())
+        plan = planner.robots["r1"]
+        heard: Inbox[Inbound] = Inbox()
+        monitor.subscribe(keys.drive_cmd_key("r1"), "drive_cmd", heard)
+        monitor.subscribe(keys.vfh_histogram_key("r1"), "vfh_histogram", heard)
+        grid = HistogramGrid()
+        plan.replica.on_snapshot(snapshot_of(grid, "r1", "m1", 0, 0))
+        seq = iter(range(1, 1_000_000))
+
+        def cycle() -> DriveCommand | None:
+            odom = Odometry("r1", 1, time.time_ns(), "odom", 0.0, 0.0, 0.0, 0.0, 0.0)
+            grid.apply(np.array([0.0]), np.array([0.0]), np.array([0.0]), np.array([1.0]))
+            delta, _ = delta_since(grid, 0, "r1", "m1", next(seq), 0)
+            with planner.lock:
+                planner.handle(inbound("odometry", keys.odom_key("r1"), odom))
+                planner.handle(inbound("grid_delta", keys.grid_delta_key("r1"), delta))
+            arrived = heard.take(timeout=1.0)
+            return None if arrived is None else codec.decode(arrived.payload, DriveCommand)
+
+        deadline = time.monotonic() + 30.0
+        while (command := cycle()) is None or command.source != "vfh+":  # the sessions find each other
+            assert time.monotonic() < deadline, "the planner never steered"
+            with planner.lock:
+                planner.off_path()
+            heard.drain(1000)
+        assert planner.off_path_due() and plan.histogram_due is not None
+        assert heard.take(timeout=0.2) is None  # the command came alone
+        with planner.lock:
+            planner.off_path()
+        assert not planner.off_path_due()
+        arrived = heard.take(timeout=10.0)
+        assert arrived is not None and arrived.topic == "vfh_histogram"
+        histogram = codec.decode(arrived.payload, PolarHistogram)
+        assert (histogram.seq, histogram.steer_rad, histogram.speed_mps) == (
+            command.seq,
+            command.heading_rad,
+            command.speed_mps,
+        )

@@ -9,8 +9,9 @@ the in-process harness uses, around the planner ``HIMM_PLANNER`` names (any plan
 stamped with the scan's stamp so the reaction latency can be measured, and, for planners
 that make one, the polar histogram for monitors (``histogram_hz``, 2 Hz). Deltas
 and scans are handled on zenoh's network thread as they arrive (no hand-off to another
-thread on the reaction path); goals, snapshots and the periodic replans of the global
-path on the service's own, after the command they would have held up. Odometry (25 Hz)
+thread on the reaction path); goals, snapshots, the polar histograms and the periodic
+replans of the global path on the service's own, the last two ``OFF_PATH_DELAY_S``
+(5 ms) after the command they would have held up, once it has crossed to the drive. Odometry (25 Hz)
 is not handled as it arrives: zenoh keeps the newest sample (a ring of one, no Python
 per sample), and the planner takes it at every cycle and at every watch (20 Hz); a
 sample it finds arrived after the previous take, which is the arrival the freshness
@@ -102,6 +103,8 @@ class RobotPlan:
     odom_at: float = -math.inf  # monotonic arrival of the newest odometry (at the latest)
     odom_taken_at: float = -math.inf  # when the odometry was last taken
     histogram_at: float = -math.inf  # when the last polar histogram was published
+    #: The polar histogram to publish once the command is out: (stamp, seq, pose, command).
+    histogram_due: tuple[int, int, Pose, Command] | None = None
     delta_at: float = -math.inf  # monotonic arrival of the newest applied delta
     snapshot_asked_at: float = -math.inf
     snapshot_fetching: bool = False  # a fetch thread is under way (a large map takes seconds)
@@ -139,6 +142,9 @@ class Planner:
         #: Robots whose global path is due, replanned on the service's thread after their
         #: command is out (never between a scan and its command).
         self.replans_due: set[str] = set()
+        #: When the last command was put (monotonic [s]): the service's thread does the
+        #: work that can wait (replans, histograms) OFF_PATH_DELAY_S after it.
+        self.commanded_at = -math.inf
         #: Held while any input is handled: deltas, odometry and scans come on zenoh's
         #: thread (no hand-off on the reaction path), goals and snapshots on the service's.
         #: Reentrant: a put that zenoh delivers locally must not deadlock.
@@ -262,11 +268,28 @@ class Planner:
             plan.heading = command.steer
             self.publish(plan, stamp_ns, command.speed, command.steer, plan.navigator.planner.name)
         if navigator.replan_wanted:
-            if not self.replans_due:  # wake the service's thread (it sleeps until a watch)
-                self.inbox.offer(_REPLAN_DUE)
+            self._defer()
             self.replans_due.add(plan.robot)
         if command.histogram is not None and self._histogram_due(plan, now):
-            self.publish_histogram(plan, stamp_ns, command)
+            self._defer()
+            plan.histogram_due = (stamp_ns, plan.seq, plan.pose, command)
+
+    def _defer(self) -> None:
+        """Wake the service's thread (it sleeps until a watch) for the work that can wait."""
+        if not self.off_path_due():
+            self.inbox.offer(_OFF_PATH_DUE)
+
+    def off_path_due(self) -> bool:
+        """Whether a histogram or a global path waits for the service's thread."""
+        return bool(self.replans_due) or any(p.histogram_due is not None for p in self.robots.values())
+
+    def off_path(self) -> None:
+        """The histograms and the global paths that fell due in the last cycles."""
+        for plan in self.robots.values():
+            if plan.histogram_due is not None:
+                self.publish_histogram(plan, *plan.histogram_due)
+                plan.histogram_due = None
+        self.replan()
 
     def _histogram_due(self, plan: RobotPlan, now: float) -> bool:
         hz = self.settings.histogram_hz
@@ -283,20 +306,23 @@ class Planner:
             x, y = plan.goal
             plan.goal_pub.put(Goal(plan.robot, plan.goal_stamp_ns, "map", x, y, plan.goal_tolerance_m))
 
-    def publish_histogram(self, plan: RobotPlan, stamp_ns: int, command: Command) -> None:
-        """The planner's polar histogram on ``vfh/histogram``, for monitors."""
-        assert command.histogram is not None and plan.pose is not None
+    def publish_histogram(
+        self, plan: RobotPlan, stamp_ns: int, seq: int, pose: Pose, command: Command
+    ) -> None:
+        """The polar histogram of the cycle that put command ``seq`` (from ``pose``, with
+        ``command``) on ``vfh/histogram``, for monitors."""
+        assert command.histogram is not None
         h = command.histogram.density
         plan.hist_pub.put(
             PolarHistogram(
                 robot_id=plan.robot,
-                seq=plan.seq,
+                seq=seq,
                 stamp_ns=stamp_ns,
                 frame_id="map",
                 sector_rad=2 * math.pi / len(h),
                 density=np.asarray(h, dtype=np.float32),
                 threshold=float(command.histogram.threshold),
-                target_rad=plan.navigator.target_direction(plan.pose),
+                target_rad=plan.navigator.target_direction(pose),
                 steer_rad=command.steer,
                 speed_mps=command.speed,
                 blocked=command.blocked,
@@ -316,6 +342,7 @@ class Planner:
                 source=source,
             )
         )
+        self.commanded_at = time.monotonic()
 
     def watch(self) -> None:
         """Periodic duties: zero speed on stale inputs; snapshot queries for stale replicas."""
@@ -360,7 +387,12 @@ class Planner:
 
 #: Put in the inbox (goals, snapshots) by a cycle that leaves a replan due: wakes the
 #: service's thread, which replans right after that cycle's command.
-_REPLAN_DUE = Inbound("replan_due", "", b"", 0)
+#: Wakes the service's thread for the work that waits until the command is out.
+_OFF_PATH_DUE = Inbound("off_path_due", "", b"", 0)
+#: The work that can wait starts this long after the last command was put [s]: a replan
+#: is 1-2 ms of CPU, and a histogram as much as a command; begun at once, they would take
+#: a core from the router and the drive gateway while the command crosses to the drive.
+OFF_PATH_DELAY_S = 0.005
 
 
 def warm_up(settings: PlannerSettings) -> None:
@@ -399,12 +431,13 @@ def serve(settings: PlannerSettings, runtime: Runtime) -> None:
         while not runtime.stopping.is_set():
             # asleep until a goal, a snapshot or a due replan comes, or the next watch
             inbound = inbox.take(timeout=max(0.0, next_watch - time.monotonic()))
-            if inbound is not None and inbound is not _REPLAN_DUE:
+            if inbound is not None and inbound is not _OFF_PATH_DUE:
                 with planner.lock:
                     runtime.timed(planner.handle, inbound, inbound.topic, bus.counters, inbox)
-            if planner.replans_due:
+            if planner.off_path_due():  # woken for it, or at a watch (a lost wake-up)
+                time.sleep(max(0.0, planner.commanded_at + OFF_PATH_DELAY_S - time.monotonic()))
                 with planner.lock:
-                    planner.replan()
+                    planner.off_path()
             if time.monotonic() >= next_watch:
                 next_watch = time.monotonic() + 0.05
                 with planner.lock:
