@@ -11,7 +11,7 @@ from conftest import free_port
 from himm.mapping.grid import HistogramGrid
 from himm.wire import codec, keys
 from himm.wire.messages import GridDelta, SonarScan
-from himm_services.mapper.service import Mapper, MapperSettings
+from himm_services.mapper.service import COALESCED_HEARTBEAT_S, Mapper, MapperSettings
 from himm_services.runtime.bus import Bus, Inbound, Inbox
 from himm_services.runtime.settings import HimmSettings
 from himm_services.runtime.snapshot_fetch import fetch_snapshot
@@ -75,18 +75,23 @@ def test_the_coalesced_stream_carries_what_the_scan_deltas_changed_once_a_period
         # Both subscriptions reach the mapper's session before anything is put.
         assert _wait(lambda: fetch_snapshot(listener, "r1", timeout_s=2.0) is not None)
         try:
-            mapper.coalesce()
+            t0 = time.monotonic()  # the periods below on a clock of the test's own
+            mapper.coalesce(t0)  # nothing changed yet: no delta
             rng = np.random.default_rng(7)
             for seq in range(1, SCANS + 1):
                 mapper.on_scan(_scan(seq, rng))
-            mapper.coalesce()
+            mapper.coalesce(t0 + 0.4)
             assert _wait(lambda: len(heard["grid_delta"]) == SCANS and heard["grid_coalesced_delta"])
             scans, (merged,) = list(heard["grid_delta"]), list(heard["grid_coalesced_delta"])
-            mapper.coalesce()  # nothing changed since: no delta ...
+            mapper.coalesce(t0 + 0.8)  # nothing changed since: no delta ...
             mapper.on_scan(_scan(SCANS + 1, rng))
-            mapper.coalesce()  # ... so the next one is seq 2, in order after it
-            assert _wait(lambda: len(heard["grid_coalesced_delta"]) == 2)
-            assert [d.seq for d in heard["grid_coalesced_delta"]] == [1, 2]
+            mapper.coalesce(t0 + 1.2)  # ... so the next one is seq 2, in order after it
+            # Nothing changes for COALESCED_HEARTBEAT_S: an empty delta says so (seq 3).
+            mapper.coalesce(t0 + 1.2 + COALESCED_HEARTBEAT_S - 0.1)
+            mapper.coalesce(t0 + 1.2 + COALESCED_HEARTBEAT_S)
+            assert _wait(lambda: len(heard["grid_coalesced_delta"]) == 3)
+            assert [d.seq for d in heard["grid_coalesced_delta"]] == [1, 2, 3]
+            assert len(heard["grid_coalesced_delta"][2].values) == 0
             assert [d.seq for d in scans] == list(range(1, SCANS + 1))
             assert (
                 merged.seq == 1 and merged.map_id == mapper.map_id and merged.stamp_ns == scans[-1].stamp_ns
@@ -102,7 +107,7 @@ def test_the_coalesced_stream_carries_what_the_scan_deltas_changed_once_a_period
             coalesced = fetch_snapshot(listener, "r1", timeout_s=10.0, coalesced=True)
             per_scan = fetch_snapshot(listener, "r1", timeout_s=10.0)
             assert coalesced is not None and per_scan is not None
-            assert (coalesced.seq, per_scan.seq) == (2, SCANS + 1)
+            assert (coalesced.seq, per_scan.seq) == (3, SCANS + 1)
             assert coalesced.grid().same_as(mapper.maps["r1"].grid) and per_scan.grid().same_as(
                 coalesced.grid()
             )

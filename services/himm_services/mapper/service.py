@@ -10,7 +10,8 @@ mapper starts a new map, so replicas resync):
 * after each scan, a :class:`GridDelta` on ``himm/{robot}/grid/delta`` (the planner's);
 * every ``coalesced_period_s``, if the grid changed, one delta of every cell changed
   since the last on ``himm/{robot}/grid/coalesced/delta`` (the archive's), put from the
-  service's own loop, off the reaction path.
+  service's own loop, off the reaction path; an empty one every ``COALESCED_HEARTBEAT_S``
+  (5 s) while the grid does not change.
 
 It answers snapshot queries on ``himm/{robot}/grid/snapshot`` and
 ``himm/{robot}/grid/coalesced/snapshot`` (each numbered as its stream) and declares a
@@ -21,6 +22,7 @@ can be fetched.
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 import uuid
@@ -43,6 +45,10 @@ from himm_services.runtime.settings import HimmSettings
 #: Default period of the coalesced delta stream [s]: the archive's map is at most this
 #: old; 2.5 Hz keeps the console's live view (fed from the archive) above its 2 Hz floor.
 COALESCED_PERIOD_S = 0.4
+#: While a grid does not change, its coalesced stream still sends an (empty) delta this
+#: often [s]: a replica then sees within this time that it missed the last one, without
+#: asking for a whole snapshot (the archive asks a robot quiet for 30 s).
+COALESCED_HEARTBEAT_S = 5.0
 
 
 class MapperSettings(HimmSettings):
@@ -66,6 +72,7 @@ class RobotMap:
     #: At most one delta a period, and its publisher.
     coalesced: DeltaStream
     coalesced_publisher: TypedPublisher[GridDelta]
+    coalesced_at: float = -math.inf  # when the last coalesced delta was put (monotonic [s])
     last_stamp_ns: int = 0
     scans: int = 0
     stats: dict[str, int] = field(default_factory=dict)
@@ -96,6 +103,7 @@ class Mapper:
                 bus.publisher(keys.grid_delta_key(robot), GridDelta, Flow.MAP),
                 DeltaStream(grid, robot, self.map_id),
                 bus.publisher(keys.grid_coalesced_delta_key(robot), GridDelta, Flow.COALESCED),
+                coalesced_at=time.monotonic(),
             )
 
     def on_scan(self, inbound: Inbound) -> None:
@@ -113,12 +121,14 @@ class Mapper:
         state.last_stamp_ns = scan.stamp_ns
         state.publisher.put(state.scan_stream.next_delta(scan.stamp_ns))
 
-    def coalesce(self) -> None:
-        """Put each robot's coalesced delta, if its grid changed since the last one."""
+    def coalesce(self, now: float) -> None:
+        """Put each robot's coalesced delta, if its grid changed since the last one or
+        the last is ``COALESCED_HEARTBEAT_S`` old (then empty); ``now`` monotonic [s]."""
         due: list[tuple[TypedPublisher[GridDelta], GridDelta]] = []
         with self.lock:
             for state in self.maps.values():
-                if state.coalesced.pending():
+                if state.coalesced.pending() or now - state.coalesced_at >= COALESCED_HEARTBEAT_S:
+                    state.coalesced_at = now
                     due.append((state.coalesced_publisher, state.coalesced.next_delta(state.last_stamp_ns)))
         for publisher, delta in due:  # in seq order: only this thread puts them
             publisher.put(delta)
@@ -192,7 +202,7 @@ def serve(settings: MapperSettings, runtime: Runtime) -> None:
                 mapper.on_query(query)
             if time.monotonic() >= next_coalesced:
                 next_coalesced += settings.coalesced_period_s
-                mapper.coalesce()
+                mapper.coalesce(time.monotonic())
             if runtime.status_due(settings.status_period_s):
                 for robot, publish in status.items():
                     publish("ok", f"map {mapper.map_id}, {mapper.maps[robot].scan_stream.seq} deltas")

@@ -7,7 +7,9 @@ A mapper keeps two streams of each grid (see proto/README.md, "Replicating a gri
 * the **coalesced stream** (``himm/{robot}/grid/coalesced/delta``): at most one delta a
   period (0.4 s by default), holding every cell changed since the stream's previous
   one, for the archive and anything else that wants the map, not each scan. A fleet's
-  router and archive then carry and apply 2.5 deltas a robot a second instead of 6.25.
+  router and archive then carry and apply 2.5 deltas a robot a second instead of 6.25
+  (and, while the grid does not change, an empty delta every few seconds: the mapper's
+  heartbeat, so that a replica soon sees a lost last delta).
 
 Both are the same protocol: deltas numbered 1, 2, 3, ... within the mapper's
 ``map_id``, each with the current values of the cells changed since the stream's
