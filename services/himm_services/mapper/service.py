@@ -26,7 +26,7 @@ import math
 import threading
 import time
 import uuid
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import zenoh
@@ -73,9 +73,6 @@ class RobotMap:
     coalesced: DeltaStream
     coalesced_publisher: TypedPublisher[GridDelta]
     coalesced_at: float = -math.inf  # when the last coalesced delta was put (monotonic [s])
-    last_stamp_ns: int = 0
-    scans: int = 0
-    stats: dict[str, int] = field(default_factory=dict)
 
 
 #: Snapshot queryable topic -> which of a robot's streams it is numbered as.
@@ -117,8 +114,6 @@ class Mapper:
         result = state.grid.apply(scan.x_m, scan.y_m, scan.theta_rad, scan.range_m)
         self.bus.counters.add("readings_applied", result.applied)
         self.bus.counters.add("readings_rejected", result.rejected)
-        state.scans += 1
-        state.last_stamp_ns = scan.stamp_ns
         state.publisher.put(state.scan_stream.next_delta(scan.stamp_ns))
 
     def coalesce(self, now: float) -> None:
@@ -129,7 +124,9 @@ class Mapper:
             for state in self.maps.values():
                 if state.coalesced.pending() or now - state.coalesced_at >= COALESCED_HEARTBEAT_S:
                     state.coalesced_at = now
-                    due.append((state.coalesced_publisher, state.coalesced.next_delta(state.last_stamp_ns)))
+                    due.append(
+                        (state.coalesced_publisher, state.coalesced.next_delta(state.scan_stream.stamp_ns))
+                    )
         for publisher, delta in due:  # in seq order: only this thread puts them
             publisher.put(delta)
 
@@ -200,9 +197,10 @@ def serve(settings: MapperSettings, runtime: Runtime) -> None:
             query = queries.take(timeout=max(0.0, min(0.05, next_coalesced - time.monotonic())))
             if query is not None:
                 mapper.on_query(query)
-            if time.monotonic() >= next_coalesced:
-                next_coalesced += settings.coalesced_period_s
-                mapper.coalesce(time.monotonic())
+            if (now := time.monotonic()) >= next_coalesced:
+                # after a long query, the next period from now, not a burst to catch up
+                next_coalesced = max(next_coalesced + settings.coalesced_period_s, now)
+                mapper.coalesce(now)
             if runtime.status_due(settings.status_period_s):
                 for robot, publish in status.items():
                     publish("ok", f"map {mapper.map_id}, {mapper.maps[robot].scan_stream.seq} deltas")

@@ -103,8 +103,6 @@ class RobotPlan:
     odom_at: float = -math.inf  # monotonic arrival of the newest odometry (at the latest)
     odom_taken_at: float = -math.inf  # when the odometry was last taken
     histogram_at: float = -math.inf  # when the last polar histogram was published
-    #: The polar histogram to publish once the command is out: (stamp, seq, pose, command).
-    histogram_due: tuple[int, int, Pose, Command] | None = None
     delta_at: float = -math.inf  # monotonic arrival of the newest applied delta
     snapshot_asked_at: float = -math.inf
     snapshot_fetching: bool = False  # a fetch thread is under way (a large map takes seconds)
@@ -142,6 +140,9 @@ class Planner:
         #: Robots whose global path is due, replanned on the service's thread after their
         #: command is out (never between a scan and its command).
         self.replans_due: set[str] = set()
+        #: Robot -> the polar histogram to publish once the command is out, likewise:
+        #: (stamp, the command's seq, the cycle's pose, its command).
+        self.histograms_due: dict[str, tuple[int, int, Pose, Command]] = {}
         #: When the last command was put (monotonic [s]): the service's thread does the
         #: work that can wait (replans, histograms) OFF_PATH_DELAY_S after it.
         self.commanded_at = -math.inf
@@ -272,7 +273,7 @@ class Planner:
             self.replans_due.add(plan.robot)
         if command.histogram is not None and self._histogram_due(plan, now):
             self._defer()
-            plan.histogram_due = (stamp_ns, plan.seq, plan.pose, command)
+            self.histograms_due[plan.robot] = (stamp_ns, plan.seq, plan.pose, command)
 
     def _defer(self) -> None:
         """Wake the service's thread (it sleeps until a watch) for the work that can wait."""
@@ -281,14 +282,13 @@ class Planner:
 
     def off_path_due(self) -> bool:
         """Whether a histogram or a global path waits for the service's thread."""
-        return bool(self.replans_due) or any(p.histogram_due is not None for p in self.robots.values())
+        return bool(self.replans_due or self.histograms_due)
 
     def off_path(self) -> None:
         """The histograms and the global paths that fell due in the last cycles."""
-        for plan in self.robots.values():
-            if plan.histogram_due is not None:
-                self.publish_histogram(plan, *plan.histogram_due)
-                plan.histogram_due = None
+        while self.histograms_due:
+            robot, due = self.histograms_due.popitem()
+            self.publish_histogram(self.robots[robot], *due)
         self.replan()
 
     def _histogram_due(self, plan: RobotPlan, now: float) -> bool:
@@ -385,9 +385,8 @@ class Planner:
             plan.snapshot_fetching = False
 
 
-#: Put in the inbox (goals, snapshots) by a cycle that leaves a replan due: wakes the
-#: service's thread, which replans right after that cycle's command.
-#: Wakes the service's thread for the work that waits until the command is out.
+#: Put in the inbox (goals, snapshots) by a cycle that leaves a replan or a histogram
+#: due: wakes the service's thread for the work that waits until the command is out.
 _OFF_PATH_DUE = Inbound("off_path_due", "", b"", 0)
 #: The work that can wait starts this long after the last command was put [s]: a replan
 #: is 1-2 ms of CPU, and a histogram as much as a command; begun at once, they would take
