@@ -7,6 +7,7 @@ import time
 
 import numpy as np
 
+from archive_support import wait_for
 from conftest import free_port
 from himm.mapping.grid import HistogramGrid
 from himm.wire import codec, keys
@@ -34,15 +35,6 @@ def _scan(seq: int, rng: np.random.Generator) -> Inbound:
         rng.uniform(-np.pi, np.pi, n),
     )
     return Inbound("sonar_scan", keys.sonar_scan_key("r1"), codec.encode(scan), time.monotonic_ns())
-
-
-def _wait(predicate, timeout: float = 20.0) -> bool:  # type: ignore[no-untyped-def]
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.01)
-    return bool(predicate())
 
 
 def test_the_coalesced_stream_carries_what_the_scan_deltas_changed_once_a_period() -> None:
@@ -73,7 +65,7 @@ def test_the_coalesced_stream_carries_what_the_scan_deltas_changed_once_a_period
         listener.subscribe(keys.grid_delta_key("r1"), "grid_delta", on_delta)
         listener.subscribe(keys.grid_coalesced_delta_key("r1"), "grid_coalesced_delta", on_delta)
         # Both subscriptions reach the mapper's session before anything is put.
-        assert _wait(lambda: fetch_snapshot(listener, "r1", timeout_s=2.0) is not None)
+        assert wait_for(lambda: fetch_snapshot(listener, "r1", timeout_s=2.0) is not None, timeout=20.0)
         try:
             t0 = time.monotonic()  # the periods below on a clock of the test's own
             mapper.coalesce(t0)  # nothing changed yet: no delta
@@ -81,7 +73,10 @@ def test_the_coalesced_stream_carries_what_the_scan_deltas_changed_once_a_period
             for seq in range(1, SCANS + 1):
                 mapper.on_scan(_scan(seq, rng))
             mapper.coalesce(t0 + 0.4)
-            assert _wait(lambda: len(heard["grid_delta"]) == SCANS and heard["grid_coalesced_delta"])
+            assert wait_for(
+                lambda: len(heard["grid_delta"]) == SCANS and bool(heard["grid_coalesced_delta"]),
+                timeout=20.0,
+            )
             scans, (merged,) = list(heard["grid_delta"]), list(heard["grid_coalesced_delta"])
             mapper.coalesce(t0 + 0.8)  # nothing changed since: no delta ...
             mapper.on_scan(_scan(SCANS + 1, rng))
@@ -89,7 +84,7 @@ def test_the_coalesced_stream_carries_what_the_scan_deltas_changed_once_a_period
             # Nothing changes for COALESCED_HEARTBEAT_S: an empty delta says so (seq 3).
             mapper.coalesce(t0 + 1.2 + COALESCED_HEARTBEAT_S - 0.1)
             mapper.coalesce(t0 + 1.2 + COALESCED_HEARTBEAT_S)
-            assert _wait(lambda: len(heard["grid_coalesced_delta"]) == 3)
+            assert wait_for(lambda: len(heard["grid_coalesced_delta"]) == 3, timeout=20.0)
             assert [d.seq for d in heard["grid_coalesced_delta"]] == [1, 2, 3]
             assert len(heard["grid_coalesced_delta"][2].values) == 0
             assert [d.seq for d in scans] == list(range(1, SCANS + 1))

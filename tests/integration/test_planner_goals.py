@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 import numpy as np
 
@@ -17,6 +19,22 @@ from himm_services.runtime.bus import Bus, Inbound, Inbox
 
 def inbound(topic: str, key: str, message) -> Inbound:
     return Inbound(topic, key, codec.encode(message), time.monotonic_ns())
+
+
+@contextmanager
+def planner_beside(peer: str, **settings: object) -> Iterator[tuple[Planner, Bus, HistogramGrid]]:
+    """A planner for r1 driving to (3, 0) on a session of its own, with its replica synced
+    to an empty grid (returned: deltas of it follow the snapshot), and a peer session
+    (named ``peer``) connected to it."""
+    port = free_port()
+    common = {"zenoh_insecure": True, "robots": ["r1"], "goal_x_m": 3.0, "goal_y_m": 0.0, **settings}
+    own = PlannerSettings(zenoh_mode="peer", zenoh_listen=[f"tcp/127.0.0.1:{port}"], **common)
+    other = PlannerSettings(zenoh_mode="peer", zenoh_connect=[f"tcp/127.0.0.1:{port}"], **common)
+    with Bus(own, "planner") as bus, Bus(other, peer) as peer_bus:
+        planner = Planner(own, bus, Inbox())
+        grid = HistogramGrid()
+        planner.robots["r1"].replica.on_snapshot(snapshot_of(grid, "r1", "m1", 0, 0))
+        yield planner, peer_bus, grid
 
 
 def test_a_goal_beyond_the_limit_is_refused_and_counted_and_a_near_one_is_taken() -> None:
@@ -98,18 +116,12 @@ def test_odometry_taken_at_every_watch_stays_fresh_across_a_long_gap_between_del
     """A loaded machine (or a mapper restart) can space deltas more than ``stale_after_s``
     apart. The pose the watch keeps taking must still count as fresh when the next delta
     comes: its command steers, it is not 'stale' (the robot would never move again)."""
-    port = free_port()
-    common = {"zenoh_insecure": True, "robots": ["r1"], "goal_x_m": 3.0, "goal_y_m": 0.0}
-    settings = PlannerSettings(zenoh_mode="peer", zenoh_listen=[f"tcp/127.0.0.1:{port}"], **common)
-    drive_settings = PlannerSettings(zenoh_mode="peer", zenoh_connect=[f"tcp/127.0.0.1:{port}"], **common)
-    with Bus(settings, "planner") as bus, Bus(drive_settings, "drive-gateway") as drive:
-        planner = Planner(settings, bus, Inbox())
+    with planner_beside("drive-gateway") as (planner, drive, grid):
+        settings = planner.settings
         plan = planner.robots["r1"]
         commands: Inbox[Inbound] = Inbox()
         drive.subscribe(keys.drive_cmd_key("r1"), "drive_cmd", commands)
         raw = drive._session().declare_publisher(keys.odom_key("r1"))
-        grid = HistogramGrid()
-        plan.replica.on_snapshot(snapshot_of(grid, "r1", "m1", 0, 0))
 
         def odometry_and_watch(x: float) -> None:
             deadline = time.monotonic() + 30.0
@@ -157,24 +169,10 @@ def test_the_polar_histogram_waits_for_the_service_thread_after_the_command() ->
     """A cycle puts its command at once; its polar histogram (as much work as a command)
     is left for the service's thread, which puts it after OFF_PATH_DELAY_S, numbered as
     the command and computed from the cycle's pose."""
-    port = free_port()
-    common = {
-        "zenoh_insecure": True,
-        "robots": ["r1"],
-        "goal_x_m": 3.0,
-        "goal_y_m": 0.0,
-        "histogram_hz": 100.0,
-    }
-    settings = PlannerSettings(zenoh_mode="peer", zenoh_listen=[f"tcp/127.0.0.1:{port}"], **common)
-    monitor_settings = PlannerSettings(zenoh_mode="peer", zenoh_connect=[f"tcp/127.0.0.1:{port}"], **common)
-    with Bus(settings, "planner") as bus, Bus(monitor_settings, "monitor") as monitor:
-        planner = Planner(settings, bus, Inbox())
-        plan = planner.robots["r1"]
+    with planner_beside("monitor", histogram_hz=100.0) as (planner, monitor, grid):
         heard: Inbox[Inbound] = Inbox()
         monitor.subscribe(keys.drive_cmd_key("r1"), "drive_cmd", heard)
         monitor.subscribe(keys.vfh_histogram_key("r1"), "vfh_histogram", heard)
-        grid = HistogramGrid()
-        plan.replica.on_snapshot(snapshot_of(grid, "r1", "m1", 0, 0))
         seq = iter(range(1, 1_000_000))
 
         def cycle() -> DriveCommand | None:
@@ -193,7 +191,7 @@ def test_the_polar_histogram_waits_for_the_service_thread_after_the_command() ->
             with planner.lock:
                 planner.off_path()
             heard.drain(1000)
-        assert planner.off_path_due() and plan.histogram_due is not None
+        assert planner.off_path_due() and "r1" in planner.histograms_due
         assert heard.take(timeout=0.2) is None  # the command came alone
         with planner.lock:
             planner.off_path()
