@@ -178,6 +178,17 @@ class MovingObject:
         object.__setattr__(self, "_cum", np.concatenate([[0.0], np.cumsum(seg)]))
 
     @property
+    def path(self) -> FloatArray:
+        """The points walked through in turn (n, 2) [m]: the waypoints, and the first again
+        at the end when looping."""
+        return self._path
+
+    @property
+    def path_cumulative(self) -> FloatArray:
+        """Length [m] of the path up to each of its points (n,)."""
+        return self._cum
+
+    @property
     def path_length(self) -> float:
         """Length of one pass along the waypoints (one lap when looping) [m]."""
         return float(self._cum[-1])

@@ -42,6 +42,54 @@ def point_segment_distance(px, py, x0, y0, x1, y1):
 
 
 @njit(cache=True)
+def first_edges(segment_loop, n_loops):
+    """Index of each closed loop's first edge (-1 for a loop without edges), length >= 1."""
+    first_edge = np.full(max(n_loops, 1), -1, dtype=np.int64)
+    for j in range(segment_loop.shape[0]):
+        loop = segment_loop[j]
+        if loop >= 0 and first_edge[loop] < 0:
+            first_edge[loop] = j
+    return first_edge
+
+
+@njit(cache=True)
+def nearest_primitive(x, y, segments, segment_loop, first_edge, n_loops, circles, parity):
+    """(distance [m], index) of the primitive nearest the point (x, y); see
+    :func:`distances_to_primitives`. ``parity`` is scratch space of ``first_edge``'s length."""
+    m = segments.shape[0]
+    best = math.inf
+    best_j = -1
+    parity[:] = 0
+    for j in range(m):
+        x0 = segments[j, 0]
+        y0 = segments[j, 1]
+        x1 = segments[j, 2]
+        y1 = segments[j, 3]
+        d = point_segment_distance(x, y, x0, y0, x1, y1)
+        if d < best:
+            best = d
+            best_j = j
+        loop = segment_loop[j]
+        if loop >= 0 and ((y0 > y) != (y1 > y)):
+            xc = x0 + (y - y0) * (x1 - x0) / (y1 - y0)
+            if x < xc:
+                parity[loop] ^= 1
+    for k in range(circles.shape[0]):
+        dx = x - circles[k, 0]
+        dy = y - circles[k, 1]
+        d = math.sqrt(dx * dx + dy * dy) - circles[k, 2]
+        if d < 0.0:
+            d = 0.0
+        if d < best:
+            best = d
+            best_j = m + k
+    for loop in range(n_loops):
+        if parity[loop]:
+            return 0.0, first_edge[loop]
+    return best, best_j
+
+
+@njit(cache=True)
 def distances_to_primitives(px, py, segments, segment_loop, n_loops, circles, out_d, out_index):
     """For each point, the distance to the nearest primitive and that primitive's index.
 
@@ -49,49 +97,12 @@ def distances_to_primitives(px, py, segments, segment_loop, n_loops, circles, ou
     (even-odd rule) or a disc has distance 0 and the index of that loop's first edge
     or that disc.
     """
-    m = segments.shape[0]
-    parity = np.zeros(max(n_loops, 1), dtype=np.int64)
-    first_edge = np.full(max(n_loops, 1), -1, dtype=np.int64)
-    for j in range(m):
-        loop = segment_loop[j]
-        if loop >= 0 and first_edge[loop] < 0:
-            first_edge[loop] = j
+    first_edge = first_edges(segment_loop, n_loops)
+    parity = np.zeros(first_edge.shape[0], dtype=np.int64)
     for i in range(px.shape[0]):
-        x = px[i]
-        y = py[i]
-        best = math.inf
-        best_j = -1
-        parity[:] = 0
-        for j in range(m):
-            x0 = segments[j, 0]
-            y0 = segments[j, 1]
-            x1 = segments[j, 2]
-            y1 = segments[j, 3]
-            d = point_segment_distance(x, y, x0, y0, x1, y1)
-            if d < best:
-                best = d
-                best_j = j
-            loop = segment_loop[j]
-            if loop >= 0 and ((y0 > y) != (y1 > y)):
-                xc = x0 + (y - y0) * (x1 - x0) / (y1 - y0)
-                if x < xc:
-                    parity[loop] ^= 1
-        for k in range(circles.shape[0]):
-            dx = x - circles[k, 0]
-            dy = y - circles[k, 1]
-            d = math.sqrt(dx * dx + dy * dy) - circles[k, 2]
-            if d < 0.0:
-                d = 0.0
-            if d < best:
-                best = d
-                best_j = m + k
-        for loop in range(n_loops):
-            if parity[loop]:
-                best = 0.0
-                best_j = first_edge[loop]
-                break
-        out_d[i] = best
-        out_index[i] = best_j
+        out_d[i], out_index[i] = nearest_primitive(
+            px[i], py[i], segments, segment_loop, first_edge, n_loops, circles, parity
+        )
 
 
 def point_distances(

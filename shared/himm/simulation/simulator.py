@@ -26,6 +26,7 @@ import numpy.typing as npt
 
 from himm.sensing.poses import Pose
 from himm.sensing.ring import SonarRing
+from himm.simulation.clearance import BOUNDS, BodyClearance
 from himm.simulation.course import Course, obstacle_name
 from himm.simulation.robot import DriveState, Motion, Odometry, OdometryDrift, RobotParams, step
 from himm.simulation.sonar import Sonar, SonarParams
@@ -140,6 +141,7 @@ class Simulation:
         self._advanced = 0.0  # time advanced by advance(), drive only
         self._collision: Collision | None = None
         self._mov_r = course.moving_radii()
+        self._body = BodyClearance(course, self.robot.radius)
         touching, what = self._collides(self._state, 0.0)
         if touching:
             self._collision = Collision(0.0, self._state.x, self._state.y, what)
@@ -204,38 +206,17 @@ class Simulation:
         return d
 
     # ------------------------------------------------------------------ stepping
-    def _clearances(
-        self, x: FloatArray, y: FloatArray, t: FloatArray, moving: FloatArray | None = None
-    ) -> tuple[FloatArray, npt.NDArray[np.int64]]:
-        """Body clearance [m] (<= 0: touching) at poses (x, y) and times t, and who is nearest
-        (a static obstacle index >= 0, ``-2 - q`` for moving object q, -1 for the bounds)."""
-        r = self.robot.radius
-        d, who = self.course.primitives.distances(x, y)
-        clearance = d - r
-        if self._mov_r.size:
-            c = self.course.moving_positions(t) if moving is None else moving
-            dm = np.hypot(c[:, :, 0] - x[:, None], c[:, :, 1] - y[:, None]) - self._mov_r[None, :] - r
-            q = np.argmin(dm, axis=1)
-            dq = dm[np.arange(x.size), q]
-            closer = dq < clearance
-            clearance = np.where(closer, dq, clearance)
-            who = np.where(closer, -2 - q, who)
-        b = self.course.bounds
-        db = np.minimum.reduce([x - b.xmin, b.xmax - x, y - b.ymin, b.ymax - y]) - r
-        closer = db < clearance
-        return np.where(closer, db, clearance), np.where(closer, -1, who)
-
     def _name(self, who: int) -> str:
         if who >= 0:
             return obstacle_name(self.course.static_obstacles[who], who)
-        if who == -1:
+        if who == BOUNDS:
             return "bounds"
         q = -2 - who
         return obstacle_name(self.course.moving_objects[q], q)
 
     def _collides(self, state: DriveState, t: float) -> tuple[bool, str]:
-        c, who = self._clearances(np.array([state.x]), np.array([state.y]), np.array([t]))
-        return bool(c[0] <= 0.0), self._name(int(who[0]))
+        c, who = self._body.at(state.x, state.y, t)
+        return c <= 0.0, self._name(who)
 
     def advance(self, dt: float) -> None:
         """Advance the drive alone by ``dt`` [s]; no sensor fires.
@@ -280,9 +261,7 @@ class Simulation:
         moving = self.course.moving_positions(times) if self._mov_r.size else None
         if not stopped:
             arr = np.array(states[1:], dtype=np.float64)
-            clearance, _ = self._clearances(
-                arr[:, 0], arr[:, 1], times[1:], None if moving is None else moving[1:]
-            )
+            clearance, _ = self._body.many(arr[:, 0], arr[:, 1], times[1:])
             hits = np.nonzero(clearance <= 0.0)[0]
             if hits.size:
                 j = int(hits[0])
