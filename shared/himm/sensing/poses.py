@@ -13,6 +13,7 @@ from typing import NamedTuple
 
 import numpy as np
 import numpy.typing as npt
+from numba import njit
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -51,11 +52,67 @@ def interpolate_poses(
         raise ValueError("need at least one pose sample")
     if ts.size > 1 and np.any(np.diff(ts) < 0):
         raise ValueError("pose sample times must be non-decreasing")
-    yaw_unwrapped = np.unwrap(np.asarray(yaws, dtype=np.float64))
-    x = np.interp(tt, ts, np.asarray(xs, dtype=np.float64))
-    y = np.interp(tt, ts, np.asarray(ys, dtype=np.float64))
-    yaw = wrap_angle(np.interp(tt, ts, yaw_unwrapped))
-    return x, y, yaw
+    samples = np.column_stack(
+        [ts] + [np.broadcast_to(np.asarray(v, dtype=np.float64), ts.shape) for v in (xs, ys, yaws)]
+    )
+    return poses_at(tt, samples, 0.0)
+
+
+@njit(cache=True)
+def _wrap(a):
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@njit(cache=True)
+def _arc(d):
+    """The turn ``d`` [rad] the short way round; a half turn keeps its sign (as np.unwrap)."""
+    w = _wrap(d)
+    return math.pi if w == -math.pi and d > 0.0 else w
+
+
+@njit(cache=True)
+def poses_at(t, samples, max_extrapolation_s):
+    """Poses (x, y, yaw) at instants ``t`` [s] from rows (t, x, y, yaw) of ``samples`` in
+    time order (not checked): linear between the two samples around each instant, yaw along
+    the shorter arc between them; before the first sample its pose, after the last the
+    last pose, or for up to ``max_extrapolation_s`` [s] beyond it the pose moved on at the
+    velocity between the last two samples (when they are apart in time)."""
+    n = samples.shape[0]
+    out_x = np.empty(t.shape[0])
+    out_y = np.empty(t.shape[0])
+    out_yaw = np.empty(t.shape[0])
+    t_last = samples[n - 1, 0]
+    span = t_last - samples[n - 2, 0] if n >= 2 else 0.0
+    for i in range(t.shape[0]):
+        ti = t[i]
+        if ti <= samples[0, 0]:
+            j, f = 0, 0.0
+        elif ti >= t_last:
+            j, f = n - 1, 0.0
+        else:
+            lo, hi = 0, n - 1  # samples[lo, 0] < ti < samples[hi, 0]
+            while hi - lo > 1:
+                mid = (lo + hi) // 2
+                if samples[mid, 0] <= ti:
+                    lo = mid
+                else:
+                    hi = mid
+            j, f = lo, (ti - samples[lo, 0]) / (samples[hi, 0] - samples[lo, 0])
+        x, y, yaw = samples[j, 1], samples[j, 2], samples[j, 3]
+        if f > 0.0:
+            x += f * (samples[j + 1, 1] - x)
+            y += f * (samples[j + 1, 2] - y)
+            yaw += f * _arc(samples[j + 1, 3] - yaw)
+        ahead = min(ti - t_last, max_extrapolation_s)
+        if ahead > 0.0 and span > 0.0:
+            p = samples[n - 2]
+            x += (x - p[1]) / span * ahead
+            y += (y - p[2]) / span * ahead
+            yaw += _wrap(yaw - p[3]) / span * ahead
+        out_x[i] = x
+        out_y[i] = y
+        out_yaw[i] = _wrap(yaw)
+    return out_x, out_y, out_yaw
 
 
 class PoseHistory:
@@ -118,21 +175,8 @@ class PoseHistory:
         if self._hi == self._lo:
             raise LookupError("no pose samples yet")
         data = self._data[self._lo : self._hi]
-        x, y, yaw = interpolate_poses(t, data[:, 0], data[:, 1], data[:, 2], data[:, 3])
-        if max_extrapolation_s <= 0.0 or len(data) < 2:
-            return x, y, yaw
-        (t0, x0, y0, yaw0), (t1, x1, y1, yaw1) = data[-2], data[-1]
-        tt = np.atleast_1d(np.asarray(t, dtype=np.float64))
-        ahead = np.clip(tt - t1, 0.0, max_extrapolation_s)
-        if t1 <= t0 or not ahead.any():
-            return x, y, yaw
-        dt = t1 - t0
-        later = ahead > 0.0
-        x = np.where(later, x1 + (x1 - x0) / dt * ahead, x)
-        y = np.where(later, y1 + (y1 - y0) / dt * ahead, y)
-        yaw_rate = float(wrap_angle(yaw1 - yaw0)) / dt
-        yaw = np.where(later, wrap_angle(yaw1 + yaw_rate * ahead), yaw)
-        return x, y, yaw
+        tt = np.ascontiguousarray(np.atleast_1d(np.asarray(t, dtype=np.float64)))
+        return poses_at(tt, data, float(max_extrapolation_s))
 
 
 def mounted_poses(

@@ -152,3 +152,32 @@ def test_a_25_hz_pose_source_carried_forward_places_the_scans_late_firings_while
             errs.extend(end.tolist())
     held, carried = np.percentile(errors[0.0], 99), np.percentile(errors[0.05], 99)
     assert held > 0.02 and carried < 0.005  # a 2 m reading's end: cm off when held, mm when carried
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    st.lists(
+        st.tuples(st.floats(0.001, 0.1), st.floats(-5, 5), st.floats(-5, 5), st.floats(-math.pi, math.pi)),
+        min_size=1,
+        max_size=12,
+    ),
+    st.lists(st.floats(-0.2, 1.5), min_size=1, max_size=24),
+)
+def test_the_compiled_interpolation_draws_the_same_line_as_numpys(
+    steps: list[tuple[float, float, float, float]], instants: list[float]
+) -> None:
+    """Against np.interp over the unwrapped samples (how it was computed before)."""
+    ts = np.cumsum([s[0] for s in steps])
+    xs, ys, yaws = (np.array([s[k] for s in steps]) for k in (1, 2, 3))
+    t = np.array(instants)
+    x, y, yaw = interpolate_poses(t, ts, xs, ys, yaws)
+    assert np.allclose(x, np.interp(t, ts, xs), rtol=0, atol=1e-9)
+    assert np.allclose(y, np.interp(t, ts, ys), rtol=0, atol=1e-9)
+    want_yaw = np.interp(t, ts, np.unwrap(yaws))
+    assert np.all(np.abs(wrap_angle(yaw - want_yaw)) < 1e-9)
+    assert np.all((-math.pi <= yaw) & (yaw < math.pi))
+    history = PoseHistory(max_samples=len(steps))
+    for k, tk in enumerate(ts):
+        history.append(float(tk), Pose(float(xs[k]), float(ys[k]), float(yaws[k])))
+    hx, hy, hyaw = history.at_many(t)
+    assert (hx.tolist(), hy.tolist(), hyaw.tolist()) == (x.tolist(), y.tolist(), yaw.tolist())
