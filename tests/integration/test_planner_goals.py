@@ -86,6 +86,7 @@ def test_the_newest_odometry_is_taken_once_a_cycle_and_garbage_in_its_place_is_d
 
         def taken(now: float) -> bool:
             planner.take_odometry(plan, now)
+            planner.update_pose(plan)
             return plan.pose is not None
 
         def odom(x: float) -> bytes:
@@ -107,7 +108,7 @@ def test_the_newest_odometry_is_taken_once_a_cycle_and_garbage_in_its_place_is_d
         raw.put(b"\xc1 not msgpack")
         while bus.counters.get("malformed_odometry") == 0:
             assert time.monotonic() < deadline, "the garbage was never taken"
-            planner.take_odometry(plan, time.monotonic())
+            taken(time.monotonic())
             time.sleep(0.01)
         assert plan.pose.x == 4.0  # the pose it had
 

@@ -100,8 +100,10 @@ class RobotPlan:
     pose: Pose | None = None
     speed: float = 0.0
     heading: float = 0.0
-    odom_at: float = -math.inf  # monotonic arrival of the newest odometry (at the latest)
+    odom_at: float = -math.inf  # monotonic arrival of the pose's odometry (at the latest)
     odom_taken_at: float = -math.inf  # when the odometry was last taken
+    odom_pending: Inbound | None = None  # the newest odometry taken, not yet decoded
+    odom_pending_at: float = -math.inf  # its arrival (at the latest)
     histogram_at: float = -math.inf  # when the last polar histogram was published
     delta_at: float = -math.inf  # monotonic arrival of the newest applied delta
     snapshot_asked_at: float = -math.inf
@@ -161,6 +163,7 @@ class Planner:
                 if outcome is DeltaOutcome.APPLIED:
                     plan.delta_at = now
                     self.take_odometry(plan, now)
+                    self.update_pose(plan)
                     self.command(plan, delta.stamp_ns, now)
         elif inbound.topic == "odometry":
             self.on_odometry(inbound, now)
@@ -191,13 +194,20 @@ class Planner:
             plan.odom_at = max(plan.odom_at, arrived_at)
 
     def take_odometry(self, plan: RobotPlan, now: float) -> None:
-        """The newest odometry zenoh kept for the robot, if one came since the last take;
-        it arrived after that take, so that is the arrival the freshness check assumes (it
-        never thinks the pose newer than it is)."""
+        """Take the newest odometry zenoh kept for the robot, if one came since the last
+        take; it arrived after that take, so that is the arrival the freshness check assumes
+        (it never thinks the pose newer than it is). It is decoded when the pose is wanted
+        (:meth:`update_pose`): taken at 20 Hz, it is needed once a delta."""
         sample = plan.odometry.take()
         if sample is not None:
-            self.on_odometry(sample, plan.odom_taken_at)
+            plan.odom_pending, plan.odom_pending_at = sample, plan.odom_taken_at
         plan.odom_taken_at = now
+
+    def update_pose(self, plan: RobotPlan) -> None:
+        """The robot's pose and speed from the newest odometry taken, if it is not in them yet."""
+        if plan.odom_pending is not None:
+            sample, plan.odom_pending = plan.odom_pending, None
+            self.on_odometry(sample, plan.odom_pending_at)
 
     def replan(self) -> None:
         """The global paths that fell due in the last cycles (off the reaction path)."""
@@ -354,6 +364,8 @@ class Planner:
             # the previous take, so takes must come often whatever the deltas do (deltas
             # 300 ms apart on a loaded machine would otherwise make every pose look stale).
             self.take_odometry(plan, now)
+            if now - plan.odom_at > self.settings.stale_after_s / 2:  # a pose that will soon be stale
+                self.update_pose(plan)
             stale = (
                 now - plan.odom_at > self.settings.stale_after_s
                 or now - plan.delta_at > self.settings.stale_after_s
