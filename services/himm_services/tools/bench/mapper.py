@@ -10,7 +10,8 @@ Figures (all on the course-like workload of :mod:`himm_services.tools.bench.work
 * ``batch_vs_loop``: batch rate / loop rate, the median over interleaved pairs of runs
   (kernel, loop, kernel, loop, ...), so both see the same load;
 * ``scan_readings_per_s``: readings per second applying one 24-reading scan per call,
-  the way the mapper service applies a scan as it arrives, and ``scan_vs_loop`` it over
+  the way the mapper service applies a scan as it arrives (each scan its own arrays, cut
+  before the clock starts), and ``scan_vs_loop`` it over
   the loop's batch rate (the per-call cost is what is lost);
 * ``reference_readings_per_s``: the plain-Python reference on the same readings;
 * ``speedup_vs_reference``: batch rate / reference rate, measured in the same run;
@@ -137,10 +138,17 @@ def run(
         loop_identical = bool(np.array_equal(states, walk.states))
         bar.update(1)
 
+        # Cut before the clock starts: the mapper gets each scan as arrays of its own (four
+        # slices a call, ~0.6 us of ~4, would time this loop rather than the call).
+        scans = [
+            (x[lo : lo + 24], y[lo : lo + 24], theta[lo : lo + 24], r[lo : lo + 24])
+            for lo in range(0, scan_readings, 24)
+        ]
+
         def per_scan() -> None:
             grid = HistogramGrid()
-            for lo in range(0, scan_readings, 24):
-                grid.apply(x[lo : lo + 24], y[lo : lo + 24], theta[lo : lo + 24], r[lo : lo + 24])
+            for sx, sy, st, sr in scans:
+                grid.apply(sx, sy, st, sr)
 
         scan, scan_best = _rates(per_scan, scan_readings, repeat)
         bar.update(1)
