@@ -108,10 +108,12 @@ class BodyClearance:
         movers = course.moving_objects
         paths = [mo.path for mo in movers]
         self._radius = float(radius)
+        segment_loop = np.ascontiguousarray(prim.segment_loop, dtype=np.int64)
+        first_edge = first_edges(segment_loop, int(prim.n_loops))
         self._static = (
             np.ascontiguousarray(prim.segments, dtype=np.float64).reshape(-1, 4),
-            np.ascontiguousarray(prim.segment_loop, dtype=np.int64),
-            first_edges(np.ascontiguousarray(prim.segment_loop, dtype=np.int64), int(prim.n_loops)),
+            segment_loop,
+            first_edge,
             int(prim.n_loops),
             np.ascontiguousarray(prim.circles, dtype=np.float64).reshape(-1, 3),
             np.concatenate([prim.segment_owner, prim.circle_owner]).astype(np.int64),
@@ -127,7 +129,7 @@ class BodyClearance:
         )
         b = course.bounds
         self._bounds = np.array([b.xmin, b.xmax, b.ymin, b.ymax], dtype=np.float64)
-        self._parity = np.zeros(self._static[2].shape[0], dtype=np.int64)
+        self._parity = np.zeros(first_edge.shape[0], dtype=np.int64)  # scratch for nearest_primitive
 
     def at(self, x: float, y: float, t: float) -> tuple[float, int]:
         """(clearance [m], who) with the body centred at (x, y) [m] at time t [s]."""
