@@ -44,6 +44,8 @@ MAX_DIRECTORY_SPAN = 8192
 
 #: ``tuple.__new__``: a NamedTuple without its Python-level ``__new__`` (per scan).
 _new_tuple = tuple.__new__
+#: The per-scan kernel, without the module attribute lookup.
+_apply_readings = kernels.apply_readings
 
 
 class ApplyResult(NamedTuple):
@@ -125,21 +127,23 @@ class HistogramGrid:
     def __init__(self, params: HimmParams | None = None, *, initial_tiles: int = 16) -> None:
         self.params = params if params is not None else HimmParams()
         p = self.params
-        self._params = np.zeros(kernels.N_PARAMS, dtype=np.float64)
-        self._params[kernels.P_CELL] = p.cell_size
-        self._params[kernels.P_R_MIN] = p.r_min
-        self._params[kernels.P_R_MAX] = p.r_max
-        self._params[kernels.P_MAX_COORD] = MAX_COORDINATE
-        self._params[kernels.P_I_PLUS] = p.i_plus
-        self._params[kernels.P_I_MINUS] = p.i_minus
-        self._params[kernels.P_CV_MAX] = p.cv_max
-        self._params[kernels.P_GRO] = int(p.gro)
+        rule = np.zeros(kernels.N_PARAMS, dtype=np.float64)
+        rule[kernels.P_CELL] = p.cell_size
+        rule[kernels.P_R_MIN] = p.r_min
+        rule[kernels.P_R_MAX] = p.r_max
+        rule[kernels.P_MAX_COORD] = MAX_COORDINATE
+        rule[kernels.P_I_PLUS] = p.i_plus
+        rule[kernels.P_I_MINUS] = p.i_minus
+        rule[kernels.P_CV_MAX] = p.cv_max
+        rule[kernels.P_GRO] = int(p.gro)
         capacity = max(1, initial_tiles)
-        self._cells = np.zeros((capacity, kernels.TILE, kernels.TILE), dtype=np.uint8)
-        self._stamps = np.zeros((capacity, kernels.TILE, kernels.TILE), dtype=np.uint32)
+        # The cells and their stamps in one store, and the rest (the rule's parameters
+        # included) in one index: the per-scan kernel call unpacks two arrays, not five.
+        self._store = kernels.store_of(capacity)
+        self._cells, self._stamps = kernels.split_store(self._store)
         self._epoch = 1
-        # The directory, the tile table and the counters, in one array (see kernels).
         self._index = kernels.index_of(
+            rule,
             self._epoch,
             0,
             (-4, -4),
@@ -164,7 +168,7 @@ class HistogramGrid:
     @property
     def memory_bytes(self) -> int:
         """Bytes held by the grid's arrays."""
-        return int(self._cells.nbytes + self._stamps.nbytes + self._index.nbytes)
+        return int(self._store.nbytes + self._index.nbytes)
 
     # ------------------------------------------------------------------ readings
     def apply(
@@ -185,44 +189,55 @@ class HistogramGrid:
         below-``r_min`` range are rejected (counted, grid untouched).
         """
         # One kernel call for a scan in the common case: float64 arrays go in as they
-        # are (the kernel takes no other type), anything else is converted first.
+        # are (the kernel takes no other type), anything else is converted first. This
+        # runs once per scan, so the common case is kept to the call and two sums.
         try:
-            status, start, applied, rejected = kernels.apply_readings(
-                x, y, theta, r, 0, self._params, self._index, self._cells, self._stamps
-            )
-            xs, ys, ts, rs = x, y, theta, r
+            status, start, applied, rejected = _apply_readings(x, y, theta, r, 0, self._index, self._store)
         except TypeError:
-            xs, ys, ts, rs = reading_arrays(x, y, theta, r)
-            status, start, applied, rejected = kernels.apply_readings(
-                xs, ys, ts, rs, 0, self._params, self._index, self._cells, self._stamps
-            )
+            x, y, theta, r = reading_arrays(x, y, theta, r)
+            status, start, applied, rejected = _apply_readings(x, y, theta, r, 0, self._index, self._store)
+        if status != kernels.DONE:
+            applied, rejected = self._resume(x, y, theta, r, status, start, applied, rejected)
+        self.readings_applied += applied
+        self.readings_rejected += rejected
+        return _new_tuple(ApplyResult, (applied, rejected))
+
+    def _resume(
+        self,
+        xs: npt.ArrayLike,
+        ys: npt.ArrayLike,
+        ts: npt.ArrayLike,
+        rs: npt.ArrayLike,
+        status: int,
+        start: int,
+        applied: int,
+        rejected: int,
+    ) -> tuple[int, int]:
+        """Go on with an :meth:`apply` the kernel stopped at reading ``start`` with
+        ``status``: grow the storage and resume, until done; the call's (applied, rejected)."""
         if status == kernels.BAD_SHAPES:
-            reading_arrays(x, y, theta, r)  # raises the ValueError that names the shapes
+            reading_arrays(xs, ys, ts, rs)  # raises the ValueError that names the shapes
         while status != kernels.DONE:  # the storage must grow first
             if not self._make_room(status):
                 rejected += 1  # the map would outgrow MAX_DIRECTORY_SPAN
                 start += 1
-            status, start, n_ok, n_bad = kernels.apply_readings(
-                xs, ys, ts, rs, start, self._params, self._index, self._cells, self._stamps
-            )
+            status, start, n_ok, n_bad = _apply_readings(xs, ys, ts, rs, start, self._index, self._store)
             applied += n_ok
             rejected += n_bad
-        self.readings_applied += applied
-        self.readings_rejected += rejected
-        return _new_tuple(ApplyResult, (applied, rejected))
+        return applied, rejected
 
     # ------------------------------------------------------------------ single cells
     def increment(self, ix: int, iy: int) -> int:
         """Increment one cell by I+ (with the GRO if on); returns its new CV."""
         slot = self._tile_for_cell(ix, iy)
         self._journal_room()
-        return int(kernels.increment_cell(self._index, self._cells, self._stamps, self._params, slot, ix, iy))
+        return int(kernels.increment_cell(self._index, self._cells, self._stamps, slot, ix, iy))
 
     def decrement(self, ix: int, iy: int) -> int:
         """Decrement one cell by I- (floor 0); returns its new CV."""
         slot = self._tile_for_cell(ix, iy)
         self._journal_room()
-        return int(kernels.decrement_cell(self._index, self._cells, self._stamps, self._params, slot, ix, iy))
+        return int(kernels.decrement_cell(self._index, self._cells, self._stamps, slot, ix, iy))
 
     def cv(self, ix: int, iy: int) -> int:
         """Certainty value of cell (ix, iy); 0 for an unknown cell."""
@@ -540,7 +555,13 @@ class HistogramGrid:
         moved it, and the journal's entries (with fresh room)."""
         ox, oy = int(self._index[kernels.I_OX]), int(self._index[kernels.I_OY])
         self._index = kernels.index_of(
-            self._epoch, self.tile_count, (ox, oy), directory, table, self._journal().copy()
+            kernels.params_of(self._index),
+            self._epoch,
+            self.tile_count,
+            (ox, oy),
+            directory,
+            table,
+            self._journal().copy(),
         )
 
     def _make_room(self, status: int) -> bool:
@@ -567,22 +588,27 @@ class HistogramGrid:
         grown = np.full((hi_y - lo_y + 1, hi_x - lo_x + 1), -1, dtype=np.int64)
         grown[oy - lo_y : oy - lo_y + h, ox - lo_x : ox - lo_x + w] = directory
         self._index = kernels.index_of(
-            self._epoch, self.tile_count, (lo_x, lo_y), grown, self._table(), self._journal().copy()
+            kernels.params_of(index),
+            self._epoch,
+            self.tile_count,
+            (lo_x, lo_y),
+            grown,
+            self._table(),
+            self._journal().copy(),
         )
         return True
 
     def _grow_pool(self, at_least: int = 0) -> None:
         capacity = max(self._cells.shape[0] * 2, at_least)
         n = self.tile_count
-
-        def grown(array: np.ndarray) -> np.ndarray:
-            out = np.zeros((capacity, *array.shape[1:]), dtype=array.dtype)
-            out[:n] = array[:n]
-            return out
-
-        self._cells = grown(self._cells)
-        self._stamps = grown(self._stamps)
-        self._rebuild_index(self._directory().copy(), grown(self._table()))
+        store = kernels.store_of(capacity)
+        cells, stamps = kernels.split_store(store)
+        cells[:n] = self._cells[:n]
+        stamps[:n] = self._stamps[:n]
+        self._store, self._cells, self._stamps = store, cells, stamps
+        table = np.zeros((capacity, kernels.TABLE_WORDS), dtype=np.int64)
+        table[:n] = self._table()[:n]
+        self._rebuild_index(self._directory().copy(), table)
 
 
 def _union(a: CellBounds, b: CellBounds) -> CellBounds:

@@ -1,22 +1,26 @@
 """Compiled (numba) kernels of the HIMM histogram grid.
 
-Storage layout, shared with :mod:`himm.mapping.grid`:
+Storage layout, shared with :mod:`himm.mapping.grid`. The grid lives in two arrays, so
+that the per-scan call unpacks few arguments (numba spends ~0.1-0.25 us per array
+argument on a call, a fixed cost paid once per 24-reading scan):
 
 * the map is a set of square tiles of ``TILE`` x ``TILE`` cells, created on first touch;
-* ``cells[slot, ly, lx]`` holds the cell state: 0 = never observed, else ``1 + CV``;
-  so "first observed" is a change like any other and travels in deltas;
-* ``stamps[slot, ly, lx]`` is the change epoch of the cell's last change (change tracking);
-* ``index`` (int64) holds everything else, so that a call unpacks few arguments (numba
-  spends ~0.1 us per array argument on a call, a fixed cost paid once per 24-reading
-  scan): a header (``I_*`` below: the change epoch, tiles in use, the directory's
-  origin and size, where the tile table starts, the box a reading needs), then the tile
-  directory (``index[HEADER + jy * width + jx]`` is the slot of tile
-  ``(origin_x + jx, origin_y + jy)``, or -1), then the tile table (three words per slot:
-  tx, ty, and the newest stamp in the tile), then the tile journal (two words per entry:
-  slot, epoch): a slot is appended the first time its tile changes in an epoch, so the
-  tiles changed after a checkpoint are the journal's tail (:func:`changed_slots`) and
-  finding them costs the change, not the map; :func:`index_of` builds one;
-* ``params`` (float64, ``P_*`` below) holds the rule's parameters, integers included.
+* the *store* (uint8, :func:`store_of`) holds the tiles' cells, then their stamps
+  (:func:`split_store` gives both as ``[slot, ly, lx]`` views, :func:`flat_store` flat):
+
+  * ``cells[slot, ly, lx]`` is the cell state: 0 = never observed, else ``1 + CV``; so
+    "first observed" is a change like any other and travels in deltas;
+  * ``stamps[slot, ly, lx]`` (uint32) is the change epoch of the cell's last change;
+
+* the *index* (int64, :func:`index_of`) holds everything else: a header (``I_*`` below:
+  the change epoch, tiles in use, the directory's origin and size, where the tile table
+  starts, the box a reading needs, and the rule's parameters as float64 words, ``P_*``
+  below, :func:`params_of`), then the tile directory (``index[HEADER + jy * width + jx]``
+  is the slot of tile ``(origin_x + jx, origin_y + jy)``, or -1), then the tile table
+  (three words per slot: tx, ty, and the newest stamp in the tile), then the tile journal
+  (two words per entry: slot, epoch): a slot is appended the first time its tile changes
+  in an epoch, so the tiles changed after a checkpoint are the journal's tail
+  (:func:`changed_slots`) and finding them costs the change, not the map.
 
 The batch kernel stops *before* a reading that needs a tile it cannot create (pool
 full, or outside the directory) and reports what it needs; the caller grows the
@@ -44,7 +48,7 @@ BAD_SHAPES = 3
 #: The tile journal may not have room for this call (nothing applied): compact or grow it.
 NEED_JOURNAL = 4
 
-# The rule's parameters, in one float64 array (integers are exact in float64).
+# The rule's parameters: float64 words of the index's header (integers are exact in float64).
 P_CELL = 0
 P_R_MIN = 1
 P_R_MAX = 2
@@ -67,7 +71,8 @@ I_BOX = 7  #: 4 words: tx_lo, ty_lo, tx_hi, ty_hi a reading needs (after NEED_*)
 I_JOURNAL = 11  #: where the tile journal starts
 I_JLEN = 12  #: journal entries in use
 I_JCAP = 13  #: journal entries it has room for
-HEADER = 16
+I_PARAMS = 16  #: ``N_PARAMS`` words: the rule's parameters, float64 bit patterns
+HEADER = I_PARAMS + N_PARAMS
 #: Words per tile-table entry: tx, ty, newest stamp.
 T_X = 0
 T_Y = 1
@@ -80,6 +85,7 @@ JOURNAL_WORDS = 2
 
 
 def index_of(
+    params: np.ndarray,
     epoch: int,
     n_tiles: int,
     origin: tuple[int, int],
@@ -87,9 +93,9 @@ def index_of(
     table: np.ndarray,
     journal: np.ndarray | None = None,
 ) -> np.ndarray:
-    """A fresh index: the header, ``directory`` (int64[h, w]), ``table`` (int64[capacity, 3])
-    and the journal's entries (int64[n, 2], oldest first), with room for
-    :func:`journal_room` entries."""
+    """A fresh index: the header (with the rule's ``params``, float64[N_PARAMS]),
+    ``directory`` (int64[h, w]), ``table`` (int64[capacity, 3]) and the journal's entries
+    (int64[n, 2], oldest first), with room for :func:`journal_room` entries."""
     h, w = directory.shape
     entries = journal if journal is not None else np.zeros((0, JOURNAL_WORDS), dtype=np.int64)
     cap = journal_room(table.shape[0]) + entries.shape[0]
@@ -100,6 +106,7 @@ def index_of(
     index[I_OX], index[I_OY] = origin
     index[I_WIDTH], index[I_HEIGHT] = w, h
     index[I_TABLE] = HEADER + h * w
+    params_of(index)[:] = params
     index[HEADER : HEADER + h * w] = directory.ravel()
     index[HEADER + h * w : start] = table.ravel()
     index[I_JOURNAL] = start
@@ -107,6 +114,42 @@ def index_of(
     index[I_JCAP] = cap
     index[start : start + entries.size] = entries.ravel()
     return index
+
+
+def params_of(index: np.ndarray) -> np.ndarray:
+    """The rule's parameters (float64[N_PARAMS], ``P_*``): a view of the index's header."""
+    return index[I_PARAMS:HEADER].view(np.float64)
+
+
+#: Bytes a tile takes in the store: its cells (uint8) and their stamps (uint32).
+TILE_BYTES = TILE_CELLS * (1 + 4)
+
+
+def store_of(capacity: int) -> np.ndarray:
+    """A zeroed store (uint8) for ``capacity`` tiles: :func:`split_store` views it."""
+    return np.zeros(capacity * TILE_BYTES, dtype=np.uint8)
+
+
+def flat_store(store: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The store's ``(cells uint8[n], stamps uint32[n])`` as flat views, ``n = capacity *
+    TILE_CELLS``: cell (slot, ly, lx) is at ``slot << 12 | ly << 6 | lx``. Every cell
+    comes first, then every stamp (4-byte aligned, as the cells fill whole tiles)."""
+    n = (store.shape[0] // TILE_BYTES) * TILE_CELLS
+    return store[:n], store[n : 5 * n].view(np.uint32)
+
+
+def split_store(store: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The store's ``(cells uint8[capacity, TILE, TILE], stamps uint32[capacity, TILE,
+    TILE])``: :func:`flat_store`'s views, shaped ``[slot, ly, lx]``."""
+    capacity = store.shape[0] // TILE_BYTES
+    cells, stamps = flat_store(store)
+    return cells.reshape(capacity, TILE, TILE), stamps.reshape(capacity, TILE, TILE)
+
+
+# The same views in compiled code (one definition for both sides). The per-scan kernel
+# takes the flat ones: a reshape is a call into numba's helpers, ~0.1 us each.
+_params_of = njit(cache=True, inline="always")(params_of)
+_flat_store = njit(cache=True, inline="always")(flat_store)
 
 
 def journal_room(capacity: int) -> int:
@@ -130,11 +173,11 @@ def _slot(index, tx, ty):
 
 
 @njit(cache=True, inline="always")
-def _cv_at(index, cells, ix, iy):
+def _cv_at(index, flat, ix, iy):
     slot = _slot(index, ix >> TILE_SHIFT, iy >> TILE_SHIFT)
     if slot < 0:
         return 0
-    state = cells[slot, iy & TILE_MASK, ix & TILE_MASK]
+    state = flat[(slot << (2 * TILE_SHIFT)) + ((iy & TILE_MASK) << TILE_SHIFT) + (ix & TILE_MASK)]
     return state - 1 if state > 0 else 0
 
 
@@ -202,14 +245,14 @@ def _incremented(cv, neighbour_sum, i_plus, cv_max, gro):
 
 
 @njit(cache=True)
-def _neighbour_sum_across(index, cells, ix, iy):
+def _neighbour_sum_across(index, flat, ix, iy):
     # Deliberately not inlined: it is rare (tile borders) and inlining its eight
     # lookups into the batch loop makes the whole loop several times slower.
     total = 0
     for dy in range(-1, 2):
         for dx in range(-1, 2):
             if dx != 0 or dy != 0:
-                total += _cv_at(index, cells, ix + dx, iy + dy)
+                total += _cv_at(index, flat, ix + dx, iy + dy)
     return total
 
 
@@ -225,32 +268,35 @@ def _neighbour_sum_flat(flat, k):
 
 
 @njit(cache=True)
-def _neighbour_sum(index, cells, slot, ix, iy):
-    """Sum of the CVs of the 8 neighbours of cell (ix, iy), which lies in tile ``slot``."""
+def _neighbour_sum(index, flat, slot, ix, iy):
+    """Sum of the CVs of the 8 neighbours of cell (ix, iy), which lies in tile ``slot``
+    (``flat``: the cells, flat as :func:`flat_store` gives them)."""
     lx = ix & TILE_MASK
     ly = iy & TILE_MASK
     if 0 < lx < TILE_MASK and 0 < ly < TILE_MASK:
-        return _neighbour_sum_flat(cells.reshape(-1), (slot << (2 * TILE_SHIFT)) + (ly << TILE_SHIFT) + lx)
-    return _neighbour_sum_across(index, cells, ix, iy)
+        return _neighbour_sum_flat(flat, (slot << (2 * TILE_SHIFT)) + (ly << TILE_SHIFT) + lx)
+    return _neighbour_sum_across(index, flat, ix, iy)
 
 
 @njit(cache=True)
-def increment_cell(index, cells, stamps, params, slot, ix, iy):
+def increment_cell(index, cells, stamps, slot, ix, iy):
     """Increment cell (ix, iy), already in tile ``slot``, by the HIMM rule; returns the new CV."""
+    params = _params_of(index)
     ly = iy & TILE_MASK
     lx = ix & TILE_MASK
     state = cells[slot, ly, lx]
     cv = state - 1 if state > 0 else 0
     gro = params[P_GRO] != 0
-    neighbours = _neighbour_sum(index, cells, slot, ix, iy) if gro else 0
+    neighbours = _neighbour_sum(index, cells.reshape(-1), slot, ix, iy) if gro else 0
     new_cv = _incremented(cv, neighbours, np.int64(params[P_I_PLUS]), np.int64(params[P_CV_MAX]), gro)
     _set_state(index, cells, stamps, slot, ly, lx, new_cv + 1)
     return new_cv
 
 
 @njit(cache=True)
-def decrement_cell(index, cells, stamps, params, slot, ix, iy):
+def decrement_cell(index, cells, stamps, slot, ix, iy):
     """Decrement cell (ix, iy), already in tile ``slot``, by I- (floor 0); returns the new CV."""
+    params = _params_of(index)
     ly = iy & TILE_MASK
     lx = ix & TILE_MASK
     state = cells[slot, ly, lx]
@@ -269,10 +315,8 @@ def _apply_signature(readonly: bool) -> Signature:
         reading,
         reading,
         types.int64,
-        types.Array(types.float64, 1, "C"),
         types.Array(types.int64, 1, "C"),
-        types.Array(types.uint8, 3, "C"),
-        types.Array(types.uint32, 3, "C"),
+        types.Array(types.uint8, 1, "C"),
     )
 
 
@@ -280,8 +324,8 @@ def _apply_signature(readonly: bool) -> Signature:
 # them): any other argument is a TypeError at once, never a compilation in the middle of
 # a run, so the caller can pass arrays as they come and convert only what does not fit.
 @njit([_apply_signature(False), _apply_signature(True)], cache=True)
-def apply_readings(xs, ys, thetas, ranges, start, params, index, cells, stamps):
-    """Apply readings ``start..n-1`` in order.
+def apply_readings(xs, ys, thetas, ranges, start, index, store):
+    """Apply readings ``start..n-1`` in order to the grid of ``index`` and ``store``.
 
     A reading is a sensor origin (xs, ys) [m, map frame], an acoustic-axis direction
     thetas [rad, CCW from +x] and a range [m]. Returns ``(status, next_index, applied,
@@ -289,6 +333,8 @@ def apply_readings(xs, ys, thetas, ranges, start, params, index, cells, stamps):
     applied and needs the tiles in the inclusive box ``index[I_BOX : I_BOX + 4]`` =
     ``tx_lo, ty_lo, tx_hi, ty_hi``.
     """
+    params = _params_of(index)
+    flat, flat_stamps = _flat_store(store)
     cell = params[P_CELL]
     r_min = params[P_R_MIN]
     r_max = params[P_R_MAX]
@@ -300,9 +346,7 @@ def apply_readings(xs, ys, thetas, ranges, start, params, index, cells, stamps):
     # A state above ``keep`` drops by I- on the axis, any other becomes 1 (CV 0, known).
     keep = i_minus + 1
     epoch = index[I_EPOCH]
-    capacity = cells.shape[0]
-    flat = cells.reshape(-1)
-    flat_stamps = stamps.reshape(-1)
+    capacity = flat.shape[0] >> (2 * TILE_SHIFT)
     n = xs.shape[0]
     if ys.shape[0] != n or thetas.shape[0] != n or ranges.shape[0] != n:
         return BAD_SHAPES, start, 0, 0
@@ -426,7 +470,7 @@ def apply_readings(xs, ys, thetas, ranges, start, params, index, cells, stamps):
                 if 0 < lx < TILE_MASK and 0 < ly < TILE_MASK:
                     neighbours = _neighbour_sum_flat(flat, k)
                 else:
-                    neighbours = _neighbour_sum_across(index, cells, ix1, iy1)
+                    neighbours = _neighbour_sum_across(index, flat, ix1, iy1)
             new_state = _incremented(state - 1 if state > 0 else 0, neighbours, i_plus, cv_max, gro) + 1
             if state != new_state:
                 flat[k] = new_state

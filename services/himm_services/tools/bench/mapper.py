@@ -11,7 +11,8 @@ Figures (all on the course-like workload of :mod:`himm_services.tools.bench.work
   (kernel, loop, kernel, loop, ...), so both see the same load;
 * ``scan_readings_per_s``: readings per second applying one 24-reading scan per call,
   the way the mapper service applies a scan as it arrives (each scan its own arrays, cut
-  before the clock starts), and ``scan_vs_loop`` it over
+  before the clock starts; the heap made so far frozen, as the service freezes it once
+  set up), and ``scan_vs_loop`` it over
   the loop's batch rate (the per-call cost is what is lost);
 * ``reference_readings_per_s``: the plain-Python reference on the same readings;
 * ``speedup_vs_reference``: batch rate / reference rate, measured in the same run;
@@ -28,6 +29,7 @@ reference's, cell for cell.
 
 from __future__ import annotations
 
+import gc
 import os
 import statistics
 import subprocess
@@ -150,7 +152,15 @@ def run(
             for sx, sy, st, sr in scans:
                 grid.apply(sx, sy, st, sr)
 
-        scan, scan_best = _rates(per_scan, scan_readings, repeat)
+        # As the mapper service runs its scans: with what was made at start moved out of
+        # the cyclic collector's sight (Runtime.settled), so that a collection during the
+        # loop does not walk numba's ~10^5 objects (a full one takes ~50 ms here).
+        gc.collect()
+        gc.freeze()
+        try:
+            scan, scan_best = _rates(per_scan, scan_readings, repeat)
+        finally:
+            gc.unfreeze()
         bar.update(1)
 
         sub = slice(0, reference_readings)
