@@ -44,8 +44,9 @@ MAX_DIRECTORY_SPAN = 8192
 
 #: ``tuple.__new__``: a NamedTuple without its Python-level ``__new__`` (per scan).
 _new_tuple = tuple.__new__
-#: The per-scan kernel, without the module attribute lookup.
+#: The per-scan kernel and its "done" status, without the module attribute lookups.
 _apply_readings = kernels.apply_readings
+_DONE = kernels.DONE
 
 
 class ApplyResult(NamedTuple):
@@ -196,7 +197,7 @@ class HistogramGrid:
         except TypeError:
             x, y, theta, r = reading_arrays(x, y, theta, r)
             status, start, applied, rejected = _apply_readings(x, y, theta, r, 0, self._index, self._store)
-        if status != kernels.DONE:
+        if status != _DONE:
             applied, rejected = self._resume(x, y, theta, r, status, start, applied, rejected)
         self.readings_applied += applied
         self.readings_rejected += rejected

@@ -30,6 +30,7 @@ storage and resumes from that reading, so readings are applied strictly in order
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from numba import njit, types
@@ -261,7 +262,7 @@ def _neighbour_sum_flat(flat, k):
     """Sum of the CVs of the 8 neighbours of flat cell ``k``, inside its tile."""
     total = 0
     for off in (-TILE - 1, -TILE, -TILE + 1, -1, 1, TILE - 1, TILE, TILE + 1):
-        state = flat[k + off]
+        state = flat[np.uint64(k + off)]
         if state > 0:
             total += state - 1
     return total
@@ -323,7 +324,14 @@ def _apply_signature(readonly: bool) -> Signature:
 # Compiled for these types only (writable readings, or read-only ones as the wire decodes
 # them): any other argument is a TypeError at once, never a compilation in the middle of
 # a run, so the caller can pass arrays as they come and convert only what does not fit.
-@njit([_apply_signature(False), _apply_signature(True)], cache=True)
+# Without numba's runtime (``_nrt=False``): the kernel allocates nothing, every array is
+# the caller's, so the reference counting the runtime adds (a meminfo made and freed for
+# each array argument, atomic increments on every view) is pure cost, ~0.35 us of a call
+# made once per scan. An allocation added here fails to compile rather than leak.
+_WITHOUT_RUNTIME: dict[str, Any] = {"_nrt": False}  # numba's flag; not in its type stubs
+
+
+@njit([_apply_signature(False), _apply_signature(True)], cache=True, **_WITHOUT_RUNTIME)
 def apply_readings(xs, ys, thetas, ranges, start, index, store):
     """Apply readings ``start..n-1`` in order to the grid of ``index`` and ``store``.
 
@@ -356,10 +364,11 @@ def apply_readings(xs, ys, thetas, ranges, start, index, store):
     rejected = 0
     ok_tx_lo, ok_tx_hi, ok_ty_lo, ok_ty_hi = 1, 0, 1, 0  # no tile checked yet
     for i in range(start, n):
-        x = xs[i]
-        y = ys[i]
-        theta = thetas[i]
-        d = ranges[i]
+        at = np.uint64(i)
+        x = xs[at]
+        y = ys[at]
+        theta = thetas[at]
+        d = ranges[at]
         # One comparison each: a NaN fails every comparison, an infinity the bound.
         if not (abs(x) <= max_coord and abs(y) <= max_coord and math.isfinite(theta)):
             rejected += 1
@@ -422,18 +431,22 @@ def apply_readings(xs, ys, thetas, ranges, start, index, store):
         if tx_lo == tx_hi and ty_lo == ty_hi:
             # The whole reading in one tile (most readings: 20 cells in a 64-cell tile):
             # the walk of the minimal dense loop, on the tile's flat index.
+            changed = False
             for _ in range(n_major):
-                state = flat[k]
+                at = np.uint64(k)
+                state = flat[at]
                 new_state = state - i_minus if state > keep else 1
                 if state != new_state:
-                    flat[k] = new_state
-                    flat_stamps[k] = epoch
-                    _mark_tile(index, slot, epoch)
+                    flat[at] = new_state
+                    flat_stamps[at] = epoch
+                    changed = True
                 k += k_major
                 err -= n_minor
                 if err < 0:
                     err += n_major
                     k += k_minor
+            if changed:  # one tile: journal it once, not on every cell
+                _mark_tile(index, slot, epoch)
             lx = ix1 & TILE_MASK
             ly = iy1 & TILE_MASK
         else:
@@ -464,7 +477,8 @@ def apply_readings(xs, ys, thetas, ranges, start, index, store):
 
         # Step 2: increment Cc (only when there was an echo): the walk ended on it.
         if echo:
-            state = flat[k]
+            at = np.uint64(k)
+            state = flat[at]
             neighbours = 0
             if gro:
                 if 0 < lx < TILE_MASK and 0 < ly < TILE_MASK:
@@ -473,8 +487,8 @@ def apply_readings(xs, ys, thetas, ranges, start, index, store):
                     neighbours = _neighbour_sum_across(index, flat, ix1, iy1)
             new_state = _incremented(state - 1 if state > 0 else 0, neighbours, i_plus, cv_max, gro) + 1
             if state != new_state:
-                flat[k] = new_state
-                flat_stamps[k] = epoch
+                flat[at] = new_state
+                flat_stamps[at] = epoch
                 _mark_tile(index, slot, epoch)
         applied += 1
     return DONE, n, applied, rejected

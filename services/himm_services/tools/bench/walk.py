@@ -7,7 +7,8 @@ states 0 = unknown, else 1 + CV) to one dense array that holds the whole workloa
 nothing else: no tiles or directory to look up, no change stamps, no checks of the
 readings beyond the range (the benchmark's readings are all finite and in reach), a
 store on every cell whether it changed or not, and the walk on a flat index (one add a
-step). What the kernel does on top of this loop is what a grid needs: unbounded sparse
+step, indexed unsigned so that no negative-index wraparound is computed, as the kernel
+does). What the kernel does on top of this loop is what a grid needs: unbounded sparse
 storage, change tracking for deltas, rejecting bad readings.
 """
 
@@ -28,12 +29,13 @@ def _walk(
 ):
     keep = i_minus + 1
     for i in range(xs.shape[0]):
-        d = ranges[i]
+        at = np.uint64(i)  # unsigned: no wraparound of negative indices to compute
+        d = ranges[at]
         if not d >= r_min:  # NaN or short
             continue
-        x = xs[i]
-        y = ys[i]
-        theta = thetas[i]
+        x = xs[at]
+        y = ys[at]
+        theta = thetas[at]
         echo = d < r_max
         length = d if echo else r_max
         ix0 = math.floor(x / cell)
@@ -51,24 +53,26 @@ def _walk(
         err = n_major >> 1
         k = (iy0 - iy_off) * width + (ix0 - ix_off)
         for _ in range(n_major):
-            state = flat[k]
-            flat[k] = state - i_minus if state > keep else 1
+            at = np.uint64(k)
+            state = flat[at]
+            flat[at] = state - i_minus if state > keep else 1
             k += major
             err -= n_minor
             if err < 0:
                 k += minor
                 err += n_major
         if echo:
-            state = flat[k]
+            at = np.uint64(k)
+            state = flat[at]
             new_cv = (state - 1 if state > 0 else 0) + i_plus
             if gro:
                 total = 0
                 for off in (-width - 1, -width, -width + 1, -1, 1, width - 1, width, width + 1):
-                    neighbour = flat[k + off]
+                    neighbour = flat[np.uint64(k + off)]
                     if neighbour > 0:
                         total += neighbour - 1
                 new_cv += total >> 1
-            flat[k] = (cv_max if new_cv > cv_max else new_cv) + 1
+            flat[at] = (cv_max if new_cv > cv_max else new_cv) + 1
 
 
 class DenseWalk:
