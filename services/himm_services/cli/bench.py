@@ -152,8 +152,9 @@ def _extents(text: str) -> list[float]:
 
 
 def _archive_backends(text: str) -> tuple[str, ...]:
+    from himm_services.tools.bench.archive import BACKENDS as known  # only when the flag is given
+
     names = tuple(part.strip() for part in text.split(",") if part.strip())
-    known = ("sqlite", "postgresql")
     if not names or any(name not in known for name in names) or len(set(names)) != len(names):
         raise argparse.ArgumentTypeError(f"expected some of {','.join(known)}, got {text!r}")
     return names
