@@ -19,13 +19,14 @@ is a hash of its bounds and digest. :mod:`.storage` (SQLite) and :mod:`.postgres
 from __future__ import annotations
 
 import hashlib
+import struct
 import zlib
 from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
 
-from himm.export.raster import TILE, MapRaster, assemble_tiles, split_tiles
+from himm.export.raster import TILE, MapRaster, assemble_stacked, split_tiles
 from himm.mapping.grid import CellBounds
 from himm_services.archive.cache import ByteLRU
 from himm_services.archive.schema import content_key
@@ -91,11 +92,13 @@ def hash_tiles(raster: MapRaster) -> HashedTiles:
 
 _U128 = 2**128
 _SUM = "sum:"
+#: A tile's position as its digest term hashes it: two little-endian int64.
+_POSITION = struct.Struct("<qq")
 
 
 def tile_term(tx: int, ty: int, blob_hash: bytes) -> int:
     """One tile's part of a ``sum:`` digest: 128 bits of BLAKE2b of its position and hash."""
-    h = hashlib.blake2b(np.array([tx, ty], dtype="<i8").tobytes() + bytes(blob_hash), digest_size=16)
+    h = hashlib.blake2b(_POSITION.pack(tx, ty) + bytes(blob_hash), digest_size=16)
     return int.from_bytes(h.digest(), "little")
 
 
@@ -336,5 +339,6 @@ def decode_version(
         placed.append((int(tx), int(ty), states))
     if whole and not check_digest(rows, placed, digest_value):
         raise DamagedVersion("content does not match its digest")
-    arrays = [(tx, ty, np.frombuffer(raw, dtype=np.uint8).reshape(TILE, TILE)) for tx, ty, raw in placed]
-    return assemble_tiles(arrays, bounds, cell_size)
+    positions = np.array([(tx, ty) for tx, ty, _ in placed], dtype=np.int64).reshape(-1, 2)
+    stack = np.frombuffer(b"".join(raw for _, _, raw in placed), dtype=np.uint8).reshape(-1, TILE, TILE)
+    return assemble_stacked(positions, stack, bounds, cell_size)

@@ -194,15 +194,32 @@ def split_tiles(raster: MapRaster) -> list[tuple[int, int, StateArray]]:
 
 def assemble_tiles(tiles: list[tuple[int, int, StateArray]], box: CellBounds, cell_size: float) -> MapRaster:
     """Inverse of :func:`split_tiles`: the raster of ``box`` from its tiles."""
-    aligned = tile_box(box)
-    out = np.zeros((aligned.height, aligned.width), dtype=np.uint8)
     for tx, ty, tile in tiles:
         if tile.shape != (TILE, TILE):
             raise ValueError(f"tile ({tx}, {ty}) has shape {tile.shape}, expected ({TILE}, {TILE})")
-        x, y = tx * TILE - aligned.ix0, ty * TILE - aligned.iy0
-        if not (0 <= x < aligned.width and 0 <= y < aligned.height):
-            raise ValueError(f"tile ({tx}, {ty}) lies outside the box {tuple(box)}")
-        out[y : y + TILE, x : x + TILE] = tile
+    states = np.array([tile for _, _, tile in tiles], dtype=np.uint8).reshape(-1, TILE, TILE)
+    positions = np.array([(tx, ty) for tx, ty, _ in tiles], dtype=np.int64).reshape(-1, 2)
+    return assemble_stacked(positions, states, box, cell_size)
+
+
+def assemble_stacked(
+    positions: npt.NDArray[np.int64], states: StateArray, box: CellBounds, cell_size: float
+) -> MapRaster:
+    """:func:`assemble_tiles` of tiles given as one array: tile k is at ``positions[k]`` =
+    (tx, ty) with states ``states[k]`` (uint8[k, 64, 64]); one placement for all of them,
+    not one per tile (an archived version has hundreds)."""
+    if states.shape[1:] != (TILE, TILE) or positions.shape != (states.shape[0], 2):
+        raise ValueError(f"{positions.shape} positions for tiles of shape {states.shape}")
+    aligned = tile_box(box)
+    ny, nx = aligned.height // TILE, aligned.width // TILE
+    jx = positions[:, 0] - aligned.ix0 // TILE
+    jy = positions[:, 1] - aligned.iy0 // TILE
+    outside = np.flatnonzero((jx < 0) | (jx >= nx) | (jy < 0) | (jy >= ny))
+    if outside.size:
+        tx, ty = (int(v) for v in positions[outside[0]])
+        raise ValueError(f"tile ({tx}, {ty}) lies outside the box {tuple(box)}")
+    out = np.zeros((aligned.height, aligned.width), dtype=np.uint8)
+    out.reshape(ny, TILE, nx, TILE).swapaxes(1, 2)[jy, jx] = states  # a view: writes into out
     return MapRaster(out, aligned.ix0, aligned.iy0, cell_size).crop(box)
 
 

@@ -13,6 +13,7 @@ from himm.export.raster import (
     ROS_FREE_THRESH,
     ROS_OCCUPIED_THRESH,
     MapRaster,
+    assemble_stacked,
     assemble_tiles,
     cv_pixels,
     occupancy,
@@ -108,6 +109,23 @@ def test_tiles_round_trip_across_negative_coordinates() -> None:
         assert all((tx * 64, ty * 64) >= (-(10**9), -(10**9)) for tx, ty, _ in tiles)
         back = assemble_tiles(tiles, raster.box, 0.1)
         assert back.box == raster.box and np.array_equal(back.state, state)
+
+
+def test_assembly_places_stacked_tiles_as_one_by_one_and_refuses_strays() -> None:
+    rng = np.random.default_rng(5)
+    state = rng.integers(1, 17, (150, 140)).astype(np.uint8)
+    raster = MapRaster(state, -70, 30, 0.1)
+    tiles = split_tiles(raster)
+    positions = np.array([(tx, ty) for tx, ty, _ in tiles], dtype=np.int64)
+    stack = np.stack([tile for _, _, tile in tiles])
+    back = assemble_stacked(positions[::-1].copy(), stack[::-1].copy(), raster.box, 0.1)  # any order
+    assert back.box == raster.box and np.array_equal(back.state, state)
+    with pytest.raises(ValueError, match=r"tile \(5, 0\) lies outside the box"):
+        assemble_tiles([*tiles, (5, 0, tiles[0][2])], raster.box, 0.1)
+    with pytest.raises(ValueError, match="has shape"):
+        assemble_tiles([(tiles[0][0], tiles[0][1], np.zeros((64, 63), np.uint8))], raster.box, 0.1)
+    with pytest.raises(ValueError, match="positions for tiles"):
+        assemble_stacked(positions[:1], stack, raster.box, 0.1)
 
 
 def test_tile_box_aligns_outwards() -> None:
