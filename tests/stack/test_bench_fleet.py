@@ -44,11 +44,12 @@ def test_the_fleet_bench_measures_the_fleets_cost_per_robot(tmp_path) -> None:
     result = json.loads(done.stdout)
     assert [s["robots"] for s in result["steps"]] == [1, 2]
     for step in result["steps"]:
-        assert step["restarts"] == 0
-        assert step["fleet_router_cpu_share"] > 0 and step["archive_cpu_share"] > 0
-        assert step["robot_router_cpu_share"] > 0
+        assert step["restarts"] == 0, step
         # every robot's coalesced grid deltas reach the archive (one a period each)
-        assert step["deltas_per_s"] > 0.5 * step["robots"] / COALESCED_PERIOD_S
+        assert step["deltas_per_s"] > 0.5 * step["robots"] / COALESCED_PERIOD_S, step
+        # and cost the fleet's router and archive CPU (timed finer than a clock tick)
+        assert step["fleet_router_cpu_share"] > 0 and step["archive_cpu_share"] > 0, step
+        assert step["robot_router_cpu_share"] > 0, step
     slope = result["per_robot_slope"]
     assert slope["fleet_router_cpu_share"] is not None
     assert result["fleet_cores_per_robot"] == round(

@@ -41,6 +41,7 @@ import psutil
 from himm_services.mapper.service import COALESCED_PERIOD_S
 from himm_services.tools import progress
 from himm_services.tools.bench import machine
+from himm_services.tools.bench.cpu import process_cpu_s
 from himm_services.tools.chaos.network import unavailable
 from himm_services.tools.split_stack import SplitStack
 from himm_services.tools.up import Supervisor
@@ -60,10 +61,9 @@ def _cpu(supervisor: Supervisor, name: str) -> tuple[int, float] | None:
     if child.process is None or child.process.poll() is not None:
         return None
     try:
-        times = psutil.Process(child.process.pid).cpu_times()
+        return child.process.pid, process_cpu_s(child.process.pid)
     except psutil.NoSuchProcess:
         return None
-    return child.process.pid, times.user + times.system
 
 
 def _busy() -> float:

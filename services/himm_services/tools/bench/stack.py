@@ -57,6 +57,7 @@ from himm.wire.messages import DriveCommand, ServiceStatus, SonarScan
 from himm_services.runtime.bus import Bus, Inbound, Inbox
 from himm_services.tools import progress
 from himm_services.tools.bench import machine, relay
+from himm_services.tools.bench.cpu import process_cpu_s
 from himm_services.tools.stack import START_ORDER, StackConfig, service_env
 from himm_services.tools.up import Supervisor, free_port
 
@@ -181,8 +182,7 @@ def _cpu(supervisor: Supervisor) -> dict[str, tuple[int, float]]:
     out = {}
     for name, child in supervisor.children.items():
         if child.process is not None and child.process.poll() is None:
-            times = psutil.Process(child.process.pid).cpu_times()
-            out[name] = (child.process.pid, times.user + times.system)
+            out[name] = (child.process.pid, process_cpu_s(child.process.pid))
     return out
 
 
@@ -194,8 +194,8 @@ def _machine_busy() -> float:
 
 
 def _own_cpu() -> float:
-    times = psutil.Process().cpu_times()
-    return times.user + times.system
+    """CPU seconds this process (the probe) has used, all its threads."""
+    return time.process_time()
 
 
 def _cpu_share(
@@ -365,11 +365,7 @@ def measure_bus(
 
 def _relay_cpu(relays: list[subprocess.Popen[bytes]]) -> list[float]:
     """CPU seconds of each relay process so far."""
-    out = []
-    for process in relays:
-        times = psutil.Process(process.pid).cpu_times()
-        out.append(times.user + times.system)
-    return out
+    return [process_cpu_s(process.pid) for process in relays]
 
 
 def _has_archive() -> bool:
