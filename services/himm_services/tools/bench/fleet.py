@@ -250,7 +250,8 @@ def readme_section(result: dict[str, Any]) -> str:
         else ""
     )
     return (
-        table + "\n" + note + "CPU share: CPU seconds per wall second (100% = one core), over "
+        table + "\n" + note + "CPU share: CPU seconds per wall second (100% = one core; each process's "
+        "CPU-time clock, to the nanosecond), over "
         f"{result['steps'][0]['window_s']} s windows while the robots drive the {result['course']} course "
         "(or stand at its goal, still scanning; the archive takes each robot's coalesced grid deltas, "
         f"one every {COALESCED_PERIOD_S:g} s while its map changes). The rest of the "
