@@ -111,8 +111,8 @@ def _add_stack(benches: Subcommands) -> None:
     parser.add_argument(
         "--repeats",
         type=positive_int,
-        default=3,
-        help="one-robot runs per bus (secured, insecure), interleaved (default 3)",
+        default=5,
+        help="one-robot runs per bus (secured, insecure), interleaved (default 5)",
     )
     add_update_readme(parser, "also rewrite the stack table in this README.md")
     parser.set_defaults(handler=_bench_stack)

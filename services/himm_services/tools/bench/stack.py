@@ -392,7 +392,7 @@ def run(
     steps: tuple[int, ...] = (1, 10, 20, 30, 40, 50),
     warmup: float = 6.0,
     window: float = 15.0,
-    repeats: int = 3,
+    repeats: int = 5,
 ) -> dict[str, Any]:
     """One robot ``repeats`` times per mode, interleaved, each beside a bus-alone run;
     then growing fleets per mode until one is no longer real time."""
