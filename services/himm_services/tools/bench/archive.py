@@ -35,7 +35,7 @@ list of random windows, taken in turn, so after the first pass each is an answer
 for again). Each server is loaded twice, in turn; each case's ``ratio`` is the
 archive's best requests/s over nginx's best (``ratio_per_round``: both rounds'), and
 ``cpu_ratio`` nginx's CPU time per request over the archive's (each server's own
-processes, from psutil: a figure the others' load moves less). Floors:
+processes, from their CPU-time clocks: a figure the others' load moves less). Floors:
 the ratio at 8 clients >= 0.10 for both (goal 0.25). Where nginx is not installed the
 comparison is skipped, with the reason: a file server in Python would be no limit at
 all (it is as slow as the archive's own HTTP stack); where ``wrk`` is not installed the
@@ -64,6 +64,7 @@ import numpy as np
 from himm.export.raster import MapRaster, states_of
 from himm_services.tools import progress
 from himm_services.tools.bench import machine
+from himm_services.tools.bench.cpu import process_cpu_s
 from himm_services.tools.up import free_port
 
 MAP_ID = "bench-map"
@@ -365,9 +366,8 @@ def _cpu_s(pid: int | None) -> float:
     if pid is None:
         return 0.0
     try:
-        procs = [psutil.Process(pid)]
-        procs += procs[0].children(recursive=True)
-        return sum(t.user + t.system for t in (p.cpu_times() for p in procs))
+        pids = [pid, *(child.pid for child in psutil.Process(pid).children(recursive=True))]
+        return sum(process_cpu_s(p) for p in pids)
     except psutil.Error:
         return 0.0
 
