@@ -9,7 +9,7 @@ import sys
 import psutil
 import pytest
 
-from himm_services.tools.bench.cpu import process_cpu_s
+from himm_services.tools.bench.cpu import machine_busy_s, process_cpu_s
 
 #: Burns CPU in a thread for the time argv[1] gives (by the thread's own CPU clock, so a
 #: loaded machine only makes it slower), lets the thread exit, says so, then waits.
@@ -49,3 +49,17 @@ def test_a_process_that_has_gone_is_no_such_process() -> None:
     child.wait()
     with pytest.raises(psutil.NoSuchProcess):
         process_cpu_s(child.pid)
+
+
+def test_the_machine_counts_what_a_process_burns() -> None:
+    before = machine_busy_s()
+    with subprocess.Popen(
+        [sys.executable, "-c", BURNER, "0.2"], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True
+    ) as child:
+        try:
+            assert child.stdout is not None and child.stdout.readline() == "done\n"
+            burnt = process_cpu_s(child.pid)
+        finally:
+            child.kill()
+    # everything else that ran meanwhile only adds; the machine counts in ticks (10 ms a core)
+    assert machine_busy_s() - before >= burnt - 0.02

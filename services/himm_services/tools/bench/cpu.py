@@ -1,4 +1,5 @@
-"""CPU time of other processes, to the nanosecond where the system can tell it.
+"""CPU time of other processes, to the nanosecond where the system can tell it, and of
+the whole machine.
 
 psutil's figures (``/proc/PID/stat`` on Linux) count in clock ticks of 10 ms, too coarse
 for a service that uses a few milliseconds a second over a window of seconds: a fleet
@@ -36,3 +37,11 @@ def process_cpu_s(pid: int) -> float:
                 raise psutil.NoSuchProcess(pid) from None
     times = psutil.Process(pid).cpu_times()
     return float(times.user + times.system)
+
+
+def machine_busy_s() -> float:
+    """CPU seconds the whole machine has spent busy since boot, all cores (psutil's, to
+    the clock tick: over a window of seconds and two cores, a tick is little)."""
+    t = psutil.cpu_times()
+    # guest time is already inside user and nice on Linux
+    return float(sum(getattr(t, f, 0.0) for f in ("user", "nice", "system", "irq", "softirq", "steal")))

@@ -41,7 +41,7 @@ import psutil
 from himm_services.mapper.service import COALESCED_PERIOD_S
 from himm_services.tools import progress
 from himm_services.tools.bench import machine
-from himm_services.tools.bench.cpu import process_cpu_s
+from himm_services.tools.bench.cpu import machine_busy_s, process_cpu_s
 from himm_services.tools.chaos.network import unavailable
 from himm_services.tools.split_stack import SplitStack
 from himm_services.tools.up import Supervisor
@@ -64,11 +64,6 @@ def _cpu(supervisor: Supervisor, name: str) -> tuple[int, float] | None:
         return child.process.pid, process_cpu_s(child.process.pid)
     except psutil.NoSuchProcess:
         return None
-
-
-def _busy() -> float:
-    t = psutil.cpu_times()
-    return sum(getattr(t, f, 0.0) for f in ("user", "nice", "system", "irq", "softirq", "steal"))
 
 
 def _metric(client: httpx.Client, name: str) -> float:
@@ -118,7 +113,11 @@ def measure(robots: int, window: float, root: Path, startup_timeout: float = 180
         routers = [h.supervisor for h in stack.hosts]
         fleet0 = {n: _cpu(stack.fleet, n) for n in names}
         robot0 = [_cpu(s, "router") for s in routers]
-        deltas0, busy0, t0 = _metric(client, "himm_archive_deltas_applied_total"), _busy(), time.monotonic()
+        deltas0, busy0, t0 = (
+            _metric(client, "himm_archive_deltas_applied_total"),
+            machine_busy_s(),
+            time.monotonic(),
+        )
         end = t0 + window
         while time.monotonic() < end:
             stack.poll()
@@ -127,7 +126,7 @@ def measure(robots: int, window: float, root: Path, startup_timeout: float = 180
         robot1 = [_cpu(s, "router") for s in routers]
         deltas1, busy1, elapsed = (
             _metric(client, "himm_archive_deltas_applied_total"),
-            _busy(),
+            machine_busy_s(),
             time.monotonic() - t0,
         )
         restarts = sum(c.restarts for s in stack.supervisors() for c in s.children.values())

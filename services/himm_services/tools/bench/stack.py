@@ -50,14 +50,12 @@ import time
 from pathlib import Path
 from typing import Any
 
-import psutil
-
 from himm.wire import keys
 from himm.wire.messages import DriveCommand, ServiceStatus, SonarScan
 from himm_services.runtime.bus import Bus, Inbound, Inbox
 from himm_services.tools import progress
 from himm_services.tools.bench import machine, relay
-from himm_services.tools.bench.cpu import process_cpu_s
+from himm_services.tools.bench.cpu import machine_busy_s, process_cpu_s
 from himm_services.tools.stack import START_ORDER, StackConfig, service_env
 from himm_services.tools.up import Supervisor, free_port
 
@@ -186,13 +184,6 @@ def _cpu(supervisor: Supervisor) -> dict[str, tuple[int, float]]:
     return out
 
 
-def _machine_busy() -> float:
-    """CPU seconds the whole machine has spent busy since boot (all cores)."""
-    t = psutil.cpu_times()
-    # guest time is already inside user and nice on Linux
-    return sum(getattr(t, f, 0.0) for f in ("user", "nice", "system", "irq", "softirq", "steal"))
-
-
 def _own_cpu() -> float:
     """CPU seconds this process (the probe) has used, all its threads."""
     return time.process_time()
@@ -244,9 +235,9 @@ def measure(
 
         threading.Thread(target=keep, daemon=True).start()
         probe.collect(warmup)
-        cpu0, busy0, own0, t0 = _cpu(supervisor), _machine_busy(), _own_cpu(), time.monotonic()
+        cpu0, busy0, own0, t0 = _cpu(supervisor), machine_busy_s(), _own_cpu(), time.monotonic()
         latencies, commands, scans, skipped = probe.collect(window)
-        cpu1, busy1, own1 = _cpu(supervisor), _machine_busy(), _own_cpu()
+        cpu1, busy1, own1 = _cpu(supervisor), machine_busy_s(), _own_cpu()
         elapsed = time.monotonic() - t0
         if sizes is not None:
             probe.sample_delta_sizes(SIZE_SAMPLE_S)
