@@ -166,6 +166,17 @@ def test_odometry_taken_at_every_watch_stays_fresh_across_a_long_gap_between_del
         assert delta_command() == "vfh+"
 
 
+def next_on(heard: Inbox[Inbound], topic: str, timeout: float) -> Inbound | None:
+    """The next message heard on ``topic`` within ``timeout`` seconds, passing over the
+    others (a histogram of an earlier cycle may still be in flight)."""
+    deadline = time.monotonic() + timeout
+    while (left := deadline - time.monotonic()) > 0:
+        arrived = heard.take(timeout=left)
+        if arrived is not None and arrived.topic == topic:
+            return arrived
+    return None
+
+
 def test_the_polar_histogram_waits_for_the_service_thread_after_the_command() -> None:
     """A cycle puts its command at once; its polar histogram (as much work as a command)
     is left for the service's thread, which puts it after OFF_PATH_DELAY_S, numbered as
@@ -183,25 +194,33 @@ def test_the_polar_histogram_waits_for_the_service_thread_after_the_command() ->
             with planner.lock:
                 planner.handle(inbound("odometry", keys.odom_key("r1"), odom))
                 planner.handle(inbound("grid_delta", keys.grid_delta_key("r1"), delta))
-            arrived = heard.take(timeout=1.0)
+            arrived = next_on(heard, "drive_cmd", timeout=1.0)
             return None if arrived is None else codec.decode(arrived.payload, DriveCommand)
+
+        def histograms_heard(within_s: float) -> list[PolarHistogram]:
+            until = time.monotonic() + within_s
+            found: list[PolarHistogram] = []
+            while (arrived := next_on(heard, "vfh_histogram", until - time.monotonic())) is not None:
+                found.append(codec.decode(arrived.payload, PolarHistogram))
+            return found
 
         deadline = time.monotonic() + 30.0
         while (command := cycle()) is None or command.source != "vfh+":  # the sessions find each other
             assert time.monotonic() < deadline, "the planner never steered"
             with planner.lock:
                 planner.off_path()
-            heard.drain(1000)
         assert planner.off_path_due() and "r1" in planner.histograms_due
-        assert heard.take(timeout=0.2) is None  # the command came alone
+        # the command came alone: no histogram of its cycle yet (earlier cycles' may land)
+        assert command.seq not in [h.seq for h in histograms_heard(0.2)]
         with planner.lock:
             planner.off_path()
         assert not planner.off_path_due()
-        arrived = heard.take(timeout=10.0)
-        assert arrived is not None and arrived.topic == "vfh_histogram"
-        histogram = codec.decode(arrived.payload, PolarHistogram)
-        assert (histogram.seq, histogram.steer_rad, histogram.speed_mps) == (
-            command.seq,
-            command.heading_rad,
-            command.speed_mps,
-        )
+        deadline = time.monotonic() + 10.0
+        while True:
+            arrived = next_on(heard, "vfh_histogram", deadline - time.monotonic())
+            assert arrived is not None, "the service thread's histogram never came"
+            histogram = codec.decode(arrived.payload, PolarHistogram)
+            if histogram.seq == command.seq:
+                break
+            assert histogram.seq < command.seq  # only an earlier cycle's may come first
+        assert (histogram.steer_rad, histogram.speed_mps) == (command.heading_rad, command.speed_mps)
