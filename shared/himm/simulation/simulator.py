@@ -215,8 +215,11 @@ class Simulation:
         return obstacle_name(self.course.moving_objects[q], q)
 
     def _collides(self, state: DriveState, t: float) -> tuple[bool, str]:
+        """Whether the robot's body at ``state`` touches anything at ``t`` [s], and what
+        (named only on contact: naming is string work the clear steps need not pay)."""
         c, who = self._body.at(state.x, state.y, t)
-        return c <= 0.0, self._name(who)
+        touching = c <= 0.0
+        return touching, self._name(who) if touching else ""
 
     def advance(self, dt: float) -> None:
         """Advance the drive alone by ``dt`` [s]; no sensor fires.
@@ -306,7 +309,8 @@ class Simulation:
         if touching:  # something moved into the robot right at the step's start
             hi = 0.0
         else:
-            _, what = self._collides(states[j + 1], float(times[j + 1]))
+            end = states[j + 1]  # in contact: the caller found it so
+            what = self._name(self._body.at(end.x, end.y, float(times[j + 1]))[1])
             for _ in range(_BISECTIONS):
                 mid = 0.5 * (lo + hi)
                 s_mid, _ = step(before, self._speed_cmd, self._heading_cmd, self.robot, dt * mid)
