@@ -4,11 +4,17 @@ The array form below is how :mod:`himm.planning.vfh_plus` computed the enlarged
 histogram and the turning mask before the pass was compiled: whole-window numpy
 arrays, the cells x sectors hits summed over the cells. Random grids, poses, headings,
 speeds and horizons (seeded), and cells placed exactly on sector centres and borders.
+
+The elementary functions are libm's (``math.atan2``, ``math.asin``), as numba compiles
+the pass with them: numpy's own vectorised ``arctan2`` / ``arcsin`` (SVML on AVX-512
+machines) may differ from libm's by an ulp, which decides a cell lying exactly on a
+sector's enlargement border (seed 13095, 246 cells, on centres, 90 sectors, at rest).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 from hypothesis import given, settings
@@ -27,6 +33,11 @@ from himm.planning.vfh_plus_window import window_pass
 from himm.sensing.poses import Pose, wrap_angle
 
 
+def libm(function: Callable[..., float], *arrays: np.ndarray) -> np.ndarray:
+    """``function`` of libm applied element by element (numba's pass calls the same)."""
+    return np.array([function(*args) for args in zip(*arrays, strict=True)], dtype=np.float64)
+
+
 def array_histogram(grid: HistogramGrid, pose: Pose, params: VfhPlusParams, horizon: float) -> np.ndarray:
     p = params.base
     cv, dx, dy = active_window(grid, pose, p.window_cells)
@@ -36,8 +47,10 @@ def array_histogram(grid: HistogramGrid, pose: Pose, params: VfhPlusParams, hori
     c, x, y = cv[occupied], dx[occupied], dy[occupied]
     d = np.hypot(x, y)
     magnitude = plus_magnitudes(c, d, p.window_cells, grid.cell_size)
-    beta = np.mod(np.arctan2(y, x), 2.0 * math.pi)
-    gamma = np.arcsin(np.minimum(1.0, (params.robot_radius + params.safety_distance) / np.maximum(d, 1e-9)))
+    beta = np.mod(libm(math.atan2, y, x), 2.0 * math.pi)
+    gamma = libm(
+        math.asin, np.minimum(1.0, (params.robot_radius + params.safety_distance) / np.maximum(d, 1e-9))
+    )
     centers = (np.arange(p.sectors) + 0.5) * p.sector_width
     hit = np.abs(wrap_angle(centers[None, :] - beta[:, None])) <= gamma[:, None]
     return (hit * magnitude[:, None]).sum(axis=0)
@@ -58,7 +71,7 @@ def array_mask(
     r_rs = params.robot_radius + params.safety_distance
     right = (radius * math.cos(heading - math.pi / 2), radius * math.sin(heading - math.pi / 2))
     left = (radius * math.cos(heading + math.pi / 2), radius * math.sin(heading + math.pi / 2))
-    rel = wrap_angle(np.arctan2(y, x) - heading)
+    rel = wrap_angle(libm(math.atan2, y, x) - heading)
     limit_right, limit_left = -math.pi, math.pi
     blocks_right = np.hypot(x - right[0], y - right[1]) < radius + r_rs
     blocks_left = np.hypot(x - left[0], y - left[1]) < radius + r_rs
