@@ -7,6 +7,14 @@ import socket
 from collections.abc import Iterator
 
 import pytest
+from hypothesis import settings
+
+# Deterministic property tests: every run draws the same examples (derived from each
+# test's name), so CI's verdict is the code's, not the draw's. HYPOTHESIS_PROFILE=explore
+# draws fresh ones (and remembers failures in .hypothesis/) to look further.
+settings.register_profile("himm", derandomize=True, database=None, print_blob=True)
+settings.register_profile("explore", derandomize=False, print_blob=True)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "himm"))
 
 
 def pytest_addoption(parser: pytest.Parser) -> None:
