@@ -67,11 +67,16 @@ def test_the_coalesced_stream_carries_what_the_scan_deltas_changed_once_a_period
         # Both subscriptions reach the mapper's session before anything is put.
         assert wait_for(lambda: fetch_snapshot(listener, "r1", timeout_s=2.0) is not None, timeout=20.0)
         try:
-            t0 = time.monotonic()  # the periods below on a clock of the test's own
+            t0 = mapper.maps[
+                "r1"
+            ].coalesced_at  # the periods below from the stream's start, on the test's clock
             mapper.coalesce(t0)  # nothing changed yet: no delta
             rng = np.random.default_rng(7)
             for seq in range(1, SCANS + 1):
                 mapper.on_scan(_scan(seq, rng))
+                # One delta in flight at a time: the flow drops rather than blocks (zenoh's
+                # DROP), and a burst on a loaded machine can overrun the link's queue.
+                assert wait_for(lambda n=seq: len(heard["grid_delta"]) == n, timeout=20.0)
             mapper.coalesce(t0 + 0.4)
             assert wait_for(
                 lambda: len(heard["grid_delta"]) == SCANS and bool(heard["grid_coalesced_delta"]),
