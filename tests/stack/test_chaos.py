@@ -14,6 +14,7 @@ from himm_services.tools.chaos.network import unavailable
 pytestmark = pytest.mark.slow
 
 
+@pytest.mark.timeout(1500)  # beyond the soak's own 1200 s: a loaded machine takes more than the default
 def test_two_cycles_of_faults_meet_the_floors(tmp_path) -> None:
     env = {k: v for k, v in os.environ.items() if not k.startswith("HIMM_")}
     done = subprocess.run(
