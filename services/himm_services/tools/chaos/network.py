@@ -10,12 +10,15 @@ have no netem). Needs root (CAP_NET_ADMIN); :func:`unavailable` says why not, ot
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import subprocess
 from dataclasses import dataclass
 
-#: The /30 subnets the links use: 10.213.N.0/30, N from the process id.
+#: The /30 subnets the links use: 10.213.N.0/30, N the network's index.
 SUBNET_PREFIX = "10.213"
+#: A robot namespace's name: its maker's process id (mod 100000) and the index.
+_NAMESPACE = re.compile(r"himm-robot-(\d+)x(\d+)")
 
 
 def _run(*argv: str) -> subprocess.CompletedProcess[str]:
@@ -40,6 +43,22 @@ def unavailable() -> str | None:
     finally:
         _run("ip", "netns", "delete", probe)
     return None
+
+
+def left_by_dead_runs(index: int) -> list[str]:
+    """Robot namespaces of ``index`` whose maker's process no longer runs."""
+    listed = _run("ip", "netns", "list")
+    stale = []
+    for line in listed.stdout.splitlines():
+        found = _NAMESPACE.fullmatch(line.split(" ", 1)[0])
+        if found is not None and int(found[2]) == index and not _alive(int(found[1])):
+            stale.append(found[0])
+    return stale
+
+
+def _alive(pid_tag: int) -> bool:
+    """Whether a process whose id is ``pid_tag`` mod 100000 may still run (any such pid)."""
+    return any(pid % 100000 == pid_tag for pid in map(int, filter(str.isdigit, os.listdir("/proc"))))
 
 
 class NetworkError(RuntimeError):
@@ -75,8 +94,13 @@ class RobotNetwork:
         self._ip("ip", "netns", "exec", self.namespace, *argv)
 
     def create(self) -> RobotNetwork:
-        """Make the namespace and the link, both ends up, loopback up inside."""
+        """Make the namespace and the link, both ends up, loopback up inside.
+
+        Namespaces of this index left by killed runs (their maker's process is gone) are
+        removed first: their links hold this index's subnet, which would shadow ours."""
         self.destroy()  # a namespace left by a killed run of the same pid and index
+        for stale in left_by_dead_runs(self.index):
+            _run("ip", "netns", "delete", stale)  # its veth pair goes with it
         self._ip("ip", "netns", "add", self.namespace)
         self._ip("ip", "link", "add", self.base_if, "type", "veth", "peer", "name", self.robot_if)
         self._ip("ip", "link", "set", self.robot_if, "netns", self.namespace)
