@@ -55,6 +55,15 @@ def moving_since(probe: Probe, stamp_ns: int) -> bool:
     return truth is not None and truth.stamp_ns > stamp_ns and truth.speed_mps > 0.05
 
 
+def last_heard(probe: Probe, supervisor: Supervisor) -> str:
+    """What the probe heard last and when (a probe that heard nothing for long, against a
+    robot that stands), and what the supervisor saw."""
+    if not probe.truths:
+        return f"no truth heard; events: {supervisor.events}"
+    arrived, truth = probe.truths[-1]
+    return f"last truth {time.monotonic() - arrived:.1f} s ago: {truth}; events: {supervisor.events}"
+
+
 def cut_link(supervisor: Supervisor, probe: Probe, network: RobotNetwork, seconds: float) -> None:
     """Cut the link for ``seconds``: the drive stops the robot by itself, and the robot
     moves again within 3 s of the link's return."""
@@ -63,7 +72,7 @@ def cut_link(supervisor: Supervisor, probe: Probe, network: RobotNetwork, second
     time.sleep(seconds)  # the fault's own duration, not a wait for a condition
     network.up()
     back_ns, back = time.time_ns(), time.monotonic()
-    assert probe.wait_for(lambda: moving_since(probe, back_ns), 30, supervisor), probe.latest_truth()
+    assert probe.wait_for(lambda: moving_since(probe, back_ns), 30, supervisor), last_heard(probe, supervisor)
     moving_after = time.monotonic() - back
     assert probe.wait_for(lambda: probe.counter("drive-gateway", "watchdog_trips") > trips, 10, supervisor)
     tripped = probe.counter("drive-gateway", "watchdog_last_trip_ms")
@@ -81,7 +90,7 @@ def test_a_cut_link_stops_the_robot_and_it_moves_on_once_the_link_is_back(split_
     for seconds in (3.0, 15.0):
         assert probe.wait_for(lambda: moving_since(probe, 0), 30, supervisor)
         cut_link(supervisor, probe, network, seconds)
-    assert probe.wait_for(lambda: probe.stopped_at(CUT_GOAL), 90, supervisor), probe.latest_truth()
+    assert probe.wait_for(lambda: probe.stopped_at(CUT_GOAL), 90, supervisor), last_heard(probe, supervisor)
     truth = probe.latest_truth()
     assert truth is not None and not truth.collided, truth.collision_what
 
@@ -93,7 +102,7 @@ def test_30_percent_packet_loss_for_20_s_is_safe_and_the_goal_is_reached(split_s
     network.loss(0.30)
     time.sleep(20.0)  # the fault's own duration
     network.clear_loss()
-    assert probe.wait_for(lambda: probe.stopped_at(LOSS_GOAL), 120, supervisor), probe.latest_truth()
+    assert probe.wait_for(lambda: probe.stopped_at(LOSS_GOAL), 120, supervisor), last_heard(probe, supervisor)
     truth = probe.latest_truth()
     assert truth is not None and not truth.collided, truth.collision_what
     assert all(child.restarts == 0 for child in supervisor.children.values()), supervisor.events
