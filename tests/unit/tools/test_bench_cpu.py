@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 import psutil
 import pytest
@@ -27,21 +29,29 @@ sys.stdin.read()
 """
 
 
-def test_a_process_clock_counts_the_cpu_of_a_thread_that_has_exited() -> None:
+@contextmanager
+def burnt(seconds: float) -> Iterator[int]:
+    """The pid of a process whose thread has burnt ``seconds`` of CPU and exited (the
+    process waits, idle, until the block ends and it is killed)."""
     with subprocess.Popen(
-        [sys.executable, "-c", BURNER, "0.123"], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True
+        [sys.executable, "-c", BURNER, str(seconds)], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True
     ) as child:
         try:
             assert child.stdout is not None and child.stdout.readline() == "done\n"
-            used = process_cpu_s(child.pid)
-            # the burning thread's 0.123 s, and the interpreter's start-up beside it
-            assert 0.123 <= used < 0.123 + 5.0
-            # not rounded to a clock tick: two readings of an idle process differ by less than one
-            again = process_cpu_s(child.pid)
-            assert 0.0 <= again - used < 0.01
-            assert any(abs(x * 100 - round(x * 100)) > 1e-6 for x in (used, again))
+            yield child.pid
         finally:
             child.kill()
+
+
+def test_a_process_clock_counts_the_cpu_of_a_thread_that_has_exited() -> None:
+    with burnt(0.123) as pid:
+        used = process_cpu_s(pid)
+        # the burning thread's 0.123 s, and the interpreter's start-up beside it
+        assert 0.123 <= used < 0.123 + 5.0
+        # not rounded to a clock tick: two readings of an idle process differ by less than one
+        again = process_cpu_s(pid)
+        assert 0.0 <= again - used < 0.01
+        assert any(abs(x * 100 - round(x * 100)) > 1e-6 for x in (used, again))
 
 
 def test_a_process_that_has_gone_is_no_such_process() -> None:
@@ -53,13 +63,7 @@ def test_a_process_that_has_gone_is_no_such_process() -> None:
 
 def test_the_machine_counts_what_a_process_burns() -> None:
     before = machine_busy_s()
-    with subprocess.Popen(
-        [sys.executable, "-c", BURNER, "0.2"], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True
-    ) as child:
-        try:
-            assert child.stdout is not None and child.stdout.readline() == "done\n"
-            burnt = process_cpu_s(child.pid)
-        finally:
-            child.kill()
+    with burnt(0.2) as pid:
+        used = process_cpu_s(pid)
     # everything else that ran meanwhile only adds; the machine counts in ticks (10 ms a core)
-    assert machine_busy_s() - before >= burnt - 0.02
+    assert machine_busy_s() - before >= used - 0.02
