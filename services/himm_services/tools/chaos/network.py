@@ -15,6 +15,8 @@ import shutil
 import subprocess
 from dataclasses import dataclass
 
+import psutil
+
 #: The /30 subnets the links use: 10.213.N.0/30, N the network's index.
 SUBNET_PREFIX = "10.213"
 #: A robot namespace's name: its maker's process id (mod 100000) and the index.
@@ -58,7 +60,7 @@ def left_by_dead_runs(index: int) -> list[str]:
 
 def _alive(pid_tag: int) -> bool:
     """Whether a process whose id is ``pid_tag`` mod 100000 may still run (any such pid)."""
-    return any(pid % 100000 == pid_tag for pid in map(int, filter(str.isdigit, os.listdir("/proc"))))
+    return any(pid % 100000 == pid_tag for pid in psutil.pids())
 
 
 class NetworkError(RuntimeError):
