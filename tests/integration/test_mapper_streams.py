@@ -67,9 +67,8 @@ def test_the_coalesced_stream_carries_what_the_scan_deltas_changed_once_a_period
         # Both subscriptions reach the mapper's session before anything is put.
         assert wait_for(lambda: fetch_snapshot(listener, "r1", timeout_s=2.0) is not None, timeout=20.0)
         try:
-            t0 = mapper.maps[
-                "r1"
-            ].coalesced_at  # the periods below from the stream's start, on the test's clock
+            # the periods below counted from the stream's start, on the test's own clock
+            t0 = mapper.maps["r1"].coalesced_at
             mapper.coalesce(t0)  # nothing changed yet: no delta
             rng = np.random.default_rng(7)
             for seq in range(1, SCANS + 1):
