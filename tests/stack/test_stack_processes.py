@@ -63,7 +63,8 @@ def test_fig4_in_real_time_reaches_the_goal_despite_garbage_on_every_topic(stack
                     pub.put(junk)
             time.sleep(0.5)
         # A well-formed delta 1000 ahead of the mapper's seq (issue 14: this halted the
-        # robot for good): the replicas drop it and the robot drives on.
+        # robot for good): the replicas set it aside, a snapshot shows nothing was
+        # missed, and the robot drives on.
         snap = next(buses["mapper"].get(keys.grid_snapshot_key("r1"), GridSnapshot, timeout=5.0))
         forged = GridDelta("r1", snap.map_id, snap.seq + 1000, 0, "map", 0.1, [[0, 0]], [0])
         raw[keys.grid_delta_key("r1")].put(codec.encode(forged))

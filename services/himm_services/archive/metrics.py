@@ -41,6 +41,9 @@ REPLICA_COUNTERS = {
     "map_changes": "deltas of a new map id (a mapper restart)",
     "duplicates": "deltas already applied, dropped",
     "buffer_overflows": "deltas dropped from a replica's buffer while waiting for a snapshot",
+    "far_ahead": "deltas far ahead of a replica's seq (an outage longer than its window, or a "
+    "forgery): a snapshot is asked for to tell",
+    "conflicts": "deltas of a seq already applied with other cells (a forgery): a resync",
 }
 STORAGE_COUNTERS = {
     "tile_cache_hits": "stored tiles a load found decoded in memory",

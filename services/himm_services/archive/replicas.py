@@ -5,8 +5,10 @@
   the registry's lock); HTTP handlers read through :meth:`ReplicaRegistry.views` and
   :meth:`ReplicaRegistry.live`, which copy what they return.
 * :class:`ArchiveCore` is the worker's logic without zenoh: it takes deltas, snapshots,
-  query completions and liveliness changes, says which snapshot queries to send (with
-  exponential backoff while no mapper answers) and writes versions: on the interval,
+  query completions and liveliness changes, says which snapshot queries to send (for a
+  stale replica, one that a delta far ahead says may be behind, and a quiet one now and
+  then; with exponential backoff while no mapper answers, or while checks find nothing
+  newer) and writes versions: on the interval,
   when a map is replaced by a new one, when a robot goes offline, and on shutdown (a
   version with the same cells as the map's current one is not stored: the repository
   says so and the core counts it as ``versions_unchanged``).
@@ -270,7 +272,7 @@ class ReplicaRegistry:
 
     def replica_totals(self) -> dict[str, int]:
         totals = {"deltas_applied": 0, "duplicates": 0, "gaps": 0, "map_changes": 0}
-        totals |= {"snapshots_applied": 0, "buffer_overflows": 0}
+        totals |= {"snapshots_applied": 0, "buffer_overflows": 0, "far_ahead": 0, "conflicts": 0}
         with self.lock:
             for entry in self._entries.values():
                 c = entry.replica.counters
@@ -345,7 +347,7 @@ class ArchiveCore:
             self._write(delta.robot_id, entry, now, "map change")
         entry.deltas_since_query += 1
         entry.last_delta_at = now
-        was_synced = replica.state is ReplicaState.SYNCED
+        was_synced, was_suspecting = replica.state is ReplicaState.SYNCED, replica.suspects_behind
         try:
             with self.registry.lock:
                 outcome = replica.on_delta(delta)
@@ -361,6 +363,14 @@ class ArchiveCore:
                 "rejected a delta of %s (map %s seq %d): %s", delta.robot_id, delta.map_id, delta.seq, exc
             )
             return None
+        if replica.suspects_behind and not was_suspecting:
+            log.info(
+                "robot %s: a delta far ahead (map %s seq %d, the replica is at %d); asking for a snapshot",
+                delta.robot_id,
+                delta.map_id,
+                delta.seq,
+                replica.seq,
+            )
         if was_synced and replica.state is not ReplicaState.SYNCED:
             entry.stale_since_ns = time.time_ns()
             entry.next_query_at = now  # resync at once
@@ -381,12 +391,16 @@ class ArchiveCore:
         replica = entry.replica
         if entry.query_id == query:
             entry.query_answered = True
-        if (
-            replica.state is ReplicaState.SYNCED
-            and replica.map_id == snapshot.map_id
-            and snapshot.seq <= replica.seq
-        ):
-            self.counters.add("snapshots_not_newer")  # an idle probe or a late answer: nothing missed
+        if not replica.is_newer(snapshot):
+            # An idle probe, a late answer or a check that found nothing missed. A check
+            # (a delta far ahead) found nothing: maybe a forgery, so the next one waits
+            # longer: forged deltas cannot have snapshots fetched at the worker's pace.
+            if replica.suspects_behind:
+                entry.next_query_at = now + entry.backoff_s
+                entry.backoff_s = min(entry.backoff_s * 2, self.backoff_max_s)
+            with self.registry.lock:
+                replica.offer_snapshot(snapshot)  # ends the suspicion
+            self.counters.add("snapshots_not_newer")
             return
         if replica.grid is not None and replica.map_id != snapshot.map_id:
             self._write(robot, entry, now, "map change")
@@ -394,7 +408,7 @@ class ArchiveCore:
         seq_before = replica.seq
         try:
             with self.registry.lock:
-                replica.on_snapshot(snapshot)
+                replica.offer_snapshot(snapshot)
                 entry.generation += 1
                 entry.frame_id = snapshot.frame_id
                 entry.last_update_ns = time.time_ns()
@@ -421,7 +435,7 @@ class ArchiveCore:
         if entry.query_id != query:
             return
         entry.query_id = None
-        if entry.query_answered and not entry.replica.needs_snapshot:
+        if entry.query_answered and not entry.replica.wants_snapshot:
             return
         if not entry.query_answered:
             entry.unanswered += 1
@@ -477,7 +491,7 @@ class ArchiveCore:
                     continue
                 self.on_query_done(robot, entry.query_id, now)  # its completion was lost
             online = self.registry.online(entry)
-            if entry.replica.needs_snapshot:
+            if entry.replica.wants_snapshot:  # out of date, or a delta far ahead: maybe behind
                 if now < entry.next_query_at or not (online or entry.deltas_since_query):
                     continue
             elif not (

@@ -221,11 +221,7 @@ class Planner:
     def on_snapshot(self, snapshot: Snapshot) -> None:
         """Resync a replica from a whole snapshot (a late one must not take a synced map back)."""
         plan = self.robots.get(snapshot.robot_id)
-        if plan is None:
-            return
-        replica = plan.replica
-        if replica.needs_snapshot or snapshot.map_id != replica.map_id:
-            replica.on_snapshot(snapshot)
+        if plan is not None and plan.replica.offer_snapshot(snapshot):
             self.bus.counters.add("resyncs")
 
     def _too_far(self, plan: RobotPlan, goal: tuple[float, float]) -> bool:
@@ -355,7 +351,8 @@ class Planner:
         self.commanded_at = time.monotonic()
 
     def watch(self) -> None:
-        """Periodic duties: zero speed on stale inputs; snapshot queries for stale replicas."""
+        """Periodic duties: zero speed on stale inputs; snapshot queries for replicas that
+        are stale or may be behind."""
         while (snapshot := self.snapshots.take(timeout=0)) is not None:
             self.on_snapshot(snapshot)
         now = time.monotonic()
@@ -374,7 +371,7 @@ class Planner:
                 self.publish(plan, time.time_ns(), 0.0, plan.heading, "stale")
             waited = now - plan.snapshot_asked_at
             if (
-                plan.replica.needs_snapshot
+                plan.replica.wants_snapshot
                 and waited > self.settings.snapshot_retry_s
                 and (not plan.snapshot_fetching or waited > self.settings.snapshot_stall_s)
             ):

@@ -157,8 +157,8 @@ class Ros2Recording:
             if assembler.counters.chunks_rejected > rejected:
                 self.skipped["snapshot_chunk_rejected"] += 1
             replica = self.follower.replica(robot)
-            if snapshot is not None and replica.needs_snapshot:
-                replica.on_snapshot(snapshot)
+            if snapshot is not None and replica.wants_snapshot:
+                replica.offer_snapshot(snapshot)
 
     def tick(self, log_time_ns: int, now_s: float | None = None, final: bool = False) -> None:
         """Write each robot's maps if they changed and ``1 / map_hz`` has passed (or ``final``)."""

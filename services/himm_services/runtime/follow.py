@@ -1,11 +1,12 @@
 """Grid replicas kept from the bus, for the processes that watch the maps (monitor, Foxglove
 bridge, the ROS 2 bridge).
 
-Deltas are applied on the caller's thread as they are handed in; when a replica needs a
-snapshot (at start, after a gap, on a new map id) it is fetched from the mapper's
-queryable and put together from its chunks on a helper thread (a zenoh get blocks up to
-its timeout) and applied whole at the next :meth:`GridFollower.poll`; the deltas that
-arrive meanwhile wait in the replica's buffer.
+Deltas are applied on the caller's thread as they are handed in; when a replica wants a
+snapshot (at start, after a gap, on a new map id, or when a delta far ahead says it may
+have fallen behind) it is fetched from the mapper's queryable and put together from its
+chunks on a helper thread (a zenoh get blocks up to its timeout) and offered whole at
+the next :meth:`GridFollower.poll`; the deltas that arrive meanwhile wait in the
+replica's buffer.
 """
 
 from __future__ import annotations
@@ -50,13 +51,12 @@ class GridFollower:
         while (snapshot := self._snapshots.take(timeout=0)) is not None:
             replica = self.replicas.get(snapshot.robot_id)
             # A late answer to an earlier query must not take a synced map back in time.
-            if replica is not None and (replica.needs_snapshot or snapshot.map_id != replica.map_id):
-                replica.on_snapshot(snapshot)
+            if replica is not None and replica.offer_snapshot(snapshot):
                 resynced.append(snapshot.robot_id)
         now = time.monotonic()
         for robot, replica in self.replicas.items():
             if (
-                replica.needs_snapshot
+                replica.wants_snapshot
                 and robot not in self._fetching  # a large map takes a while: one fetch at a time
                 and now - self._asked.get(robot, -1e9) > self.retry_s
             ):

@@ -10,8 +10,11 @@ consumer can go on using the last good map and say so in its status.
 
 It always converges, whatever arrives (a buggy or forged delta included):
 
-* a delta more than ``window`` ahead of the next expected seq is not a gap but a
-  message that cannot be the mapper's next: it is dropped and counted (``far_ahead``);
+* a delta more than ``window`` ahead of the next expected seq is not a gap: it is
+  either a forgery or the sign of an outage longer than the window. The replica stays
+  synced (a forgery cannot halt it), keeps the delta aside and *suspects it is behind*
+  (``far_ahead``): a snapshot tells. One newer than the replica replaces its grid (the
+  deltas kept aside that follow it are applied); one that is not ends the suspicion;
 * a snapshot is the truth: it discards every buffered delta it supersedes or that
   cannot follow it (another map's, or one after a hole); the next real delta either
   follows it or, if it does not, asks for the next snapshot;
@@ -20,7 +23,9 @@ It always converges, whatever arrives (a buggy or forged delta included):
   for a snapshot (``conflicts``). Digests of the last ``window`` deltas are kept.
 
 Pure state machine: the service decides how to fetch a snapshot when
-:attr:`GridReplica.needs_snapshot` is set; a snapshot reaches it whole, put together from
+:attr:`GridReplica.wants_snapshot` is set (:attr:`~GridReplica.needs_snapshot`: the grid
+is out of date; :attr:`~GridReplica.suspects_behind`: it may be) and hands each one that
+arrives to :meth:`GridReplica.offer_snapshot`; a snapshot reaches it whole, put together from
 its chunks by a :class:`~himm.mapping.snapshots.SnapshotAssembler`. :func:`delta_since`
 and :func:`~himm.mapping.snapshots.snapshot_of` are the mapper's side: what a replica is
 kept from.
@@ -52,7 +57,7 @@ class DeltaOutcome(Enum):
     APPLIED = "applied"
     DUPLICATE = "duplicate"  # seq already applied: dropped
     BUFFERED = "buffered"  # waiting for a snapshot
-    DROPPED = "dropped"  # cannot be the mapper's next delta (far ahead): dropped, counted
+    AHEAD = "ahead"  # far ahead of the next expected seq: kept aside until a snapshot tells
 
 
 @dataclass
@@ -66,6 +71,7 @@ class ReplicaCounters:
     far_ahead: int = 0
     discarded: int = 0
     conflicts: int = 0
+    snapshots_not_newer: int = 0
 
 
 class GridReplica:
@@ -76,7 +82,8 @@ class GridReplica:
         max_buffer: deltas kept while waiting for a snapshot; older ones are dropped
             (the snapshot will cover them).
         window: a delta of the current map more than this many seqs ahead of the next
-            expected one is dropped (a mapper publishes one per scan: 64 is 10 s of loss).
+            expected one is not taken for a gap but makes the replica suspect it is
+            behind (a mapper publishes one per scan: 64 is 10 s of loss).
     """
 
     def __init__(self, robot_id: str, max_buffer: int = 512, window: int = 64) -> None:
@@ -90,11 +97,46 @@ class GridReplica:
         self.counters = ReplicaCounters()
         self.last_stamp_ns: int | None = None
         self._buffer: deque[GridDelta] = deque(maxlen=max_buffer)
+        self._ahead_seen = False
 
     @property
     def needs_snapshot(self) -> bool:
-        """True while the replica is empty or stale."""
+        """True while the replica is empty or stale: its grid is out of date."""
         return self.state is not ReplicaState.SYNCED
+
+    @property
+    def suspects_behind(self) -> bool:
+        """True while a synced replica has seen a delta of its map far ahead of its seq
+        since its last snapshot: it may have missed more than ``window`` deltas (a long
+        outage), or the delta was forged. Its grid is still used meanwhile."""
+        return self.state is ReplicaState.SYNCED and self._ahead_seen
+
+    @property
+    def wants_snapshot(self) -> bool:
+        """True while a snapshot should be asked for (out of date, or maybe behind)."""
+        return self.needs_snapshot or self.suspects_behind
+
+    def is_newer(self, snapshot: Snapshot) -> bool:
+        """Whether ``snapshot`` would change the replica: False for one of the map it is
+        synced on at or before its seq (a late answer, or a check that found nothing
+        missed), True otherwise."""
+        return not (
+            self.state is ReplicaState.SYNCED and snapshot.map_id == self.map_id and snapshot.seq <= self.seq
+        )
+
+    def offer_snapshot(self, snapshot: Snapshot) -> bool:
+        """Take ``snapshot`` if it is newer (:meth:`is_newer`, then as :meth:`on_snapshot`);
+        otherwise it ends a suspicion of being behind and discards the deltas kept aside
+        (counted). Whether it was taken. ValueError as :meth:`on_snapshot`."""
+        self._check_robot(snapshot.robot_id)
+        if self.is_newer(snapshot):
+            self.on_snapshot(snapshot)
+            return True
+        self.counters.snapshots_not_newer += 1
+        self._ahead_seen = False
+        self.counters.discarded += len(self._buffer)
+        self._buffer.clear()
+        return False
 
     def on_delta(self, delta: GridDelta) -> DeltaOutcome:
         """Take one delta in arrival order."""
@@ -114,7 +156,9 @@ class GridReplica:
                 return DeltaOutcome.DUPLICATE
             if delta.seq > self.seq + 1 + self.window:
                 self.counters.far_ahead += 1
-                return DeltaOutcome.DROPPED
+                self._ahead_seen = True
+                self._buffer_delta(delta)  # what a newer snapshot's next deltas may be
+                return DeltaOutcome.AHEAD
             if delta.seq != self.seq + 1:
                 self.counters.gaps += 1
                 self._go_stale(delta)
@@ -135,6 +179,7 @@ class GridReplica:
         self.seq = snapshot.seq
         self.last_stamp_ns = snapshot.stamp_ns
         self.state = ReplicaState.SYNCED
+        self._ahead_seen = False
         self.counters.snapshots_applied += 1
         self._digests.clear()
         pending = sorted(
@@ -165,8 +210,7 @@ class GridReplica:
             self._digests.popitem(last=False)
 
     def _go_stale(self, delta: GridDelta) -> None:
-        self.state = ReplicaState.STALE
-        self._buffer.clear()
+        self.state = ReplicaState.STALE  # the deltas kept aside stay: they may follow the snapshot
         self._buffer_delta(delta)
 
     def _buffer_delta(self, delta: GridDelta) -> None:

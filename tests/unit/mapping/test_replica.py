@@ -108,14 +108,56 @@ def forged(map_id: str, seq: int) -> GridDelta:
     )
 
 
-def test_a_delta_far_ahead_is_dropped_not_a_gap_that_halts_the_replica() -> None:
+def test_a_forged_delta_far_ahead_is_not_a_gap_that_halts_the_replica() -> None:
     mapper, replica = Mapper(), GridReplica("r1", window=64)
     replica.on_snapshot(mapper.snapshot())
     replica.on_delta(mapper.scan())
-    assert replica.on_delta(forged(mapper.map_id, replica.seq + 1000)) is DeltaOutcome.DROPPED
+    assert not replica.wants_snapshot
+    assert replica.on_delta(forged(mapper.map_id, replica.seq + 1000)) is DeltaOutcome.AHEAD
     assert replica.counters.far_ahead == 1 and replica.state is ReplicaState.SYNCED
+    # Still synced (its grid in use), but it asks whether it fell behind.
+    assert replica.suspects_behind and replica.wants_snapshot and not replica.needs_snapshot
     assert replica.on_delta(mapper.scan()) is DeltaOutcome.APPLIED  # the real next one still follows
+    # The mapper's snapshot is not newer: nothing was missed; the forgery is discarded.
+    assert replica.offer_snapshot(mapper.snapshot()) is False
+    assert not replica.wants_snapshot and replica.counters.snapshots_not_newer == 1
+    assert replica.counters.discarded == 1
+    assert replica.on_delta(mapper.scan()) is DeltaOutcome.APPLIED
     assert replica.grid.same_as(mapper.grid)
+
+
+def test_a_replica_that_missed_more_than_its_window_catches_up_from_a_snapshot() -> None:
+    # A link down for longer than the window: every delta that arrives after it is far
+    # ahead, none a gap. The failure this guards against: the replica dropped them all
+    # and stood still while its robot mapped on.
+    mapper, replica = Mapper(), GridReplica("r1", window=8)
+    replica.on_snapshot(mapper.snapshot())
+    replica.on_delta(mapper.scan())
+    before = replica.grid
+    for _ in range(20):
+        mapper.scan()  # lost on the way
+    snapshot = mapper.snapshot()  # what the check will get, taken now
+    after_it = [mapper.scan(), mapper.scan()]  # arrive while the snapshot is fetched
+    assert [replica.on_delta(d) for d in after_it] == [DeltaOutcome.AHEAD] * 2
+    assert replica.suspects_behind and replica.grid is before and replica.seq == 1
+    assert replica.offer_snapshot(snapshot) is True
+    # The deltas kept aside that follow the snapshot are applied: no second round.
+    assert replica.state is ReplicaState.SYNCED and not replica.wants_snapshot
+    assert replica.seq == mapper.seq and replica.grid.same_as(mapper.grid)
+    assert replica.on_delta(mapper.scan()) is DeltaOutcome.APPLIED
+
+
+def test_a_late_snapshot_is_not_taken_but_a_newer_one_is() -> None:
+    mapper, replica = Mapper(), GridReplica("r1")
+    old = mapper.snapshot()
+    replica.on_snapshot(old)
+    for _ in range(3):
+        replica.on_delta(mapper.scan())
+    assert not replica.is_newer(old) and replica.offer_snapshot(old) is False
+    assert replica.seq == 3 and replica.grid.same_as(mapper.grid)
+    mapper.scan()  # lost, and the replica cannot know it yet
+    assert replica.is_newer(mapper.snapshot()) and replica.offer_snapshot(mapper.snapshot())
+    assert replica.seq == 4 and replica.grid.same_as(mapper.grid)
 
 
 def test_a_forgery_that_takes_the_next_seq_is_caught_when_the_real_delta_comes() -> None:
@@ -144,7 +186,8 @@ def test_a_snapshot_discards_what_cannot_follow_it_so_one_forgery_cannot_halt_it
 
 EVENTS = st.lists(
     st.sampled_from(
-        ["scan", "lose", "duplicate", "reorder", "snapshot", "forge_map", "forge_seq", "forge_near"]
+        ["scan", "lose", "lose_many", "duplicate", "reorder", "snapshot", "forge_map", "forge_seq"]
+        + ["forge_near"]
     ),
     max_size=60,
 )
@@ -153,9 +196,9 @@ EVENTS = st.lists(
 @settings(max_examples=200, deadline=None)
 @given(EVENTS, st.integers(0, 3))
 def test_whatever_arrives_the_replica_equals_the_mapper_after_the_next_snapshot(events, seed) -> None:
-    """Real, duplicated, reordered, lost and forged deltas and snapshots in any order:
-    after the next real snapshot (and the real deltas after it) the replica is the
-    mapper's grid."""
+    """Real, duplicated, reordered, lost (one, or more than the window) and forged deltas
+    and snapshots in any order: once the mapper's own traffic follows (its deltas, and a
+    snapshot whenever the replica asks for one) the replica is the mapper's grid."""
     mapper, replica = Mapper(seed=seed), GridReplica("r1", window=8)
     held: list[GridDelta] = []
     for event in events:
@@ -163,6 +206,9 @@ def test_whatever_arrives_the_replica_equals_the_mapper_after_the_next_snapshot(
             replica.on_delta(mapper.scan())
         elif event == "lose":
             mapper.scan()
+        elif event == "lose_many":  # an outage longer than the window
+            for _ in range(replica.window + 3):
+                mapper.scan()
         elif event == "duplicate" and mapper.seq:
             replica.on_delta(mapper.scan())
             replica.on_delta(held[-1] if held else mapper.scan())
@@ -181,12 +227,11 @@ def test_whatever_arrives_the_replica_equals_the_mapper_after_the_next_snapshot(
             replica.on_delta(forged(mapper.map_id, mapper.seq + 3))
     for delta in held:  # late arrivals
         replica.on_delta(delta)
-    # Then the mapper's own traffic: a snapshot, and one more whenever the replica asks
+    # Then the mapper's own traffic: its deltas, and a snapshot whenever the replica asks
     # (a forgery that took a seq first is noticed when the real delta of that seq comes).
-    replica.on_snapshot(mapper.snapshot())
     for _ in range(12):
         replica.on_delta(mapper.scan())
-        if replica.needs_snapshot:
-            replica.on_snapshot(mapper.snapshot())
+        if replica.wants_snapshot:
+            replica.offer_snapshot(mapper.snapshot())
     assert replica.state is ReplicaState.SYNCED and replica.seq == mapper.seq
     assert replica.grid is not None and replica.grid.same_as(mapper.grid)

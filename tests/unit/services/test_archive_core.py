@@ -244,6 +244,62 @@ def test_a_lost_last_delta_is_found_by_the_idle_probe(setup, caplog) -> None:
     assert counters.get("snapshots_not_newer") == 1 and registry.view("r1").seq == 2
 
 
+def test_an_outage_longer_than_the_window_is_caught_up_while_deltas_keep_coming(setup, caplog) -> None:
+    # The CI failure of a split deployment: the fleet's link down for 30 s, more coalesced
+    # deltas lost than the replica's window; every delta after it was far ahead (not a gap)
+    # and kept the robot from looking quiet, so no idle probe came: the archive stood at
+    # the map of before the cut for good.
+    core, repo, registry, counters = setup
+    mapper = archived_once(core)
+    for _ in range(80):
+        mapper.delta()  # lost while the link is down
+    with caplog.at_level(logging.INFO):
+        core.on_delta(mapper.delta(), 30.0)
+    assert "a delta far ahead" in caplog.text
+    view = registry.view("r1")
+    assert view.state == "synced" and view.seq == 1  # its map still served meanwhile
+    [(robot, query)] = core.due_queries(30.0)  # at once, not after an idle period
+    core.on_delta(mapper.delta(), 30.2)  # arrives while the snapshot is fetched
+    core.on_snapshot(robot, query, mapper.snapshot(), 30.4)
+    core.on_query_done(robot, query, 30.4)
+    core.on_delta(mapper.delta(), 30.8)
+    assert registry.view("r1").seq == mapper.seq and counters.get("resyncs") == 2
+    assert registry.replica_totals()["far_ahead"] == 2
+    core.due_versions(31.0)
+    _, raster = repo.load_raster(repo.maps()[0][0].map_id, 2)
+    assert np.array_equal(raster.state, raster_of(mapper.grid.dense()).state)
+    assert core.due_queries(32.0) == []
+
+
+def test_forged_deltas_far_ahead_get_snapshots_asked_less_and_less_often(setup) -> None:
+    core, _, registry, counters = setup
+    mapper = archived_once(core)
+    asked = []
+    now = 1.0
+    while now < 20.0:
+        forged = GridDelta(
+            robot_id="r1",
+            map_id=mapper.map_id,
+            seq=mapper.seq + 10_000,
+            stamp_ns=0,
+            frame_id="map",
+            cell_size_m=0.1,
+            cells=np.array([[5, 5]], dtype=np.int32),
+            values=np.array([15], dtype=np.uint8),
+        )
+        core.on_delta(forged, now)
+        for robot, query in core.due_queries(now):
+            asked.append(now)
+            core.on_snapshot(robot, query, mapper.snapshot(), now)  # nothing was missed
+            core.on_query_done(robot, query, now)
+        now = round(now + 0.05, 2)
+    gaps = np.diff(asked)
+    assert len(asked) >= 5 and all(b >= a for a, b in zip(gaps, gaps[1:], strict=False))
+    assert gaps[-1] == pytest.approx(4.0, abs=0.06)  # up to the longest backoff (4 s here)
+    assert registry.view("r1").state == "synced" and registry.view("r1").seq == 1
+    assert counters.get("resyncs") == 1  # only the first sync: no forgery was taken
+
+
 def test_later_versions_write_only_the_tiles_changed_since_the_last(setup) -> None:
     core, repo, registry, counters = setup
     mapper = archived_once(core)
