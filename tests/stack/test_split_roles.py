@@ -84,6 +84,16 @@ def metric(client: httpx.Client, name: str) -> float:
     return 0.0
 
 
+def archive_says(client: httpx.Client) -> str:
+    """The archive's own counters and its view of r1 (for an assertion's message)."""
+    lines = [
+        line
+        for line in client.get("/metrics").text.splitlines()
+        if line.startswith("himm_archive_") or "coalesced" in line or "snapshot" in line
+    ]
+    return "\n".join([*lines, str(client.get("/robots/r1").json())])
+
+
 #: A monitor on the robot's own router, in its namespace: prints the wall-clock instant
 #: [ns] each drive command reaches it, until its stdin closes.
 COMMAND_WATCH = """
@@ -128,10 +138,10 @@ def robot_side_commands(host: RobotHost) -> Iterator[Callable[[], list[int]]]:
             watch.wait()
 
 
-def longest_gap_ms(instants: list[int], since_ns: int, until_ns: int) -> float:
-    """The longest time between two commands in [since_ns, until_ns] (its ends included) [ms]."""
-    inside = [since_ns, *(t for t in instants if since_ns <= t <= until_ns), until_ns]
-    return max(b - a for a, b in zip(inside, inside[1:], strict=False)) / 1e6
+def silent_seconds(instants: list[int], since_ns: int, until_ns: int) -> list[int]:
+    """The whole seconds of [since_ns, until_ns] in which no command arrived (0: the first)."""
+    heard = {(t - since_ns) // 1_000_000_000 for t in instants if since_ns <= t < until_ns}
+    return [s for s in range((until_ns - since_ns) // 1_000_000_000) if s not in heard]
 
 
 def to_goal(truth: SimTruth) -> float:
@@ -225,9 +235,12 @@ def test_a_robot_without_the_fleet_keeps_going_and_the_archive_catches_up(split)
             host.network.up()
             back_ns = time.time_ns()
             instants = commands()
-        # On the robot's side the planner drove on: never a gap the watchdog would stop.
-        gap = longest_gap_ms(instants, cut_ns, back_ns)
-        assert gap < WATCHDOG_MS, f"{gap:.0f} ms without a drive command during the cut"
+        # On the robot's side the planner drove on: commands all through the cut. (Whether
+        # one ever came too late for the drive's 300 ms watchdog the drive itself says,
+        # below: this watcher's own arrival times move by as much as its process waits
+        # for a core on a loaded machine, half a second seen.)
+        silent = silent_seconds(instants, cut_ns, back_ns)
+        assert not silent, f"seconds of the cut without a drive command: {silent}"
         assert probe.wait_for(lambda: (t := probe.latest_truth()) is not None and t.stamp_ns > back_ns, 30)
         truth = probe.latest_truth()
         assert truth is not None
@@ -244,7 +257,7 @@ def test_a_robot_without_the_fleet_keeps_going_and_the_archive_catches_up(split)
         assert probe.wait_for(lambda: status_since("drive-gateway", back_ns), 10)
         assert probe.counter("drive-gateway", "watchdog_trips") == trips
         # The archive resyncs from a snapshot and loses no version archived before the cut.
-        assert probe.wait_for(lambda: metric(c, "himm_archive_resyncs_total") > resyncs, 60)
+        assert probe.wait_for(lambda: metric(c, "himm_archive_resyncs_total") > resyncs, 60), archive_says(c)
         after = {(v["map_id"], v["version"]): v for v in versions(c)}
         for v in before:
             assert after.get((v["map_id"], v["version"])) == v, v
