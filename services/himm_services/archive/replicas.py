@@ -31,7 +31,7 @@ import logging
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any
 
 import numpy as np
@@ -39,7 +39,7 @@ import zenoh
 
 from himm.export.raster import MapRaster, raster_of
 from himm.mapping.grid import CellBounds, HistogramGrid
-from himm.mapping.replica import DeltaOutcome, GridReplica, ReplicaState
+from himm.mapping.replica import DeltaOutcome, GridReplica, ReplicaCounters, ReplicaState
 from himm.mapping.snapshots import Snapshot
 from himm.wire import keys
 from himm.wire.messages import ALL_ROBOTS, GridDelta
@@ -271,8 +271,8 @@ class ReplicaRegistry:
             }
 
     def replica_totals(self) -> dict[str, int]:
-        totals = {"deltas_applied": 0, "duplicates": 0, "gaps": 0, "map_changes": 0}
-        totals |= {"snapshots_applied": 0, "buffer_overflows": 0, "far_ahead": 0, "conflicts": 0}
+        """Every :class:`~himm.mapping.replica.ReplicaCounters` counter, summed over the robots."""
+        totals = {f.name: 0 for f in fields(ReplicaCounters)}
         with self.lock:
             for entry in self._entries.values():
                 c = entry.replica.counters

@@ -62,7 +62,11 @@ class ArchiveSettings(HimmSettings):
         30.0, gt=0, le=600, description="longest a snapshot query (all its chunks) may take [s]"
     )
     snapshot_backoff_max_s: float = Field(
-        10.0, gt=0, le=600, description="longest wait between unanswered snapshot queries [s]"
+        10.0,
+        gt=0,
+        le=600,
+        description="longest wait between snapshot queries no mapper answers, or whose "
+        "check of a delta far ahead found nothing newer [s]",
     )
     idle_probe_s: float = Field(
         30.0, gt=0, le=86400, description="ask a quiet robot's mapper for its snapshot this often [s]"

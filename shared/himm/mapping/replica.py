@@ -96,8 +96,9 @@ class GridReplica:
         self.state = ReplicaState.EMPTY
         self.counters = ReplicaCounters()
         self.last_stamp_ns: int | None = None
+        # Deltas waiting for a snapshot: while empty or stale, those that came meanwhile;
+        # while synced, only deltas far ahead (a gap or a new map makes it stale).
         self._buffer: deque[GridDelta] = deque(maxlen=max_buffer)
-        self._ahead_seen = False
 
     @property
     def needs_snapshot(self) -> bool:
@@ -109,7 +110,7 @@ class GridReplica:
         """True while a synced replica has seen a delta of its map far ahead of its seq
         since its last snapshot: it may have missed more than ``window`` deltas (a long
         outage), or the delta was forged. Its grid is still used meanwhile."""
-        return self.state is ReplicaState.SYNCED and self._ahead_seen
+        return self.state is ReplicaState.SYNCED and bool(self._buffer)
 
     @property
     def wants_snapshot(self) -> bool:
@@ -133,7 +134,6 @@ class GridReplica:
             self.on_snapshot(snapshot)
             return True
         self.counters.snapshots_not_newer += 1
-        self._ahead_seen = False
         self.counters.discarded += len(self._buffer)
         self._buffer.clear()
         return False
@@ -156,7 +156,6 @@ class GridReplica:
                 return DeltaOutcome.DUPLICATE
             if delta.seq > self.seq + 1 + self.window:
                 self.counters.far_ahead += 1
-                self._ahead_seen = True
                 self._buffer_delta(delta)  # what a newer snapshot's next deltas may be
                 return DeltaOutcome.AHEAD
             if delta.seq != self.seq + 1:
@@ -179,7 +178,6 @@ class GridReplica:
         self.seq = snapshot.seq
         self.last_stamp_ns = snapshot.stamp_ns
         self.state = ReplicaState.SYNCED
-        self._ahead_seen = False
         self.counters.snapshots_applied += 1
         self._digests.clear()
         pending = sorted(
