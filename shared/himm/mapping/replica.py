@@ -81,12 +81,17 @@ class GridReplica:
         robot_id: the robot whose grid this is (messages for others are refused).
         max_buffer: deltas kept while waiting for a snapshot; older ones are dropped
             (the snapshot will cover them).
+        max_buffer_cells: cells those deltas may hold together; older ones are dropped
+            beyond it, the newest is always kept (a delta may carry 2^20 cells, ~9 MB: a
+            flood of large ones must not take 512 times that).
         window: a delta of the current map more than this many seqs ahead of the next
             expected one is not taken for a gap but makes the replica suspect it is
             behind (a mapper publishes one per scan: 64 is 10 s of loss).
     """
 
-    def __init__(self, robot_id: str, max_buffer: int = 512, window: int = 64) -> None:
+    def __init__(
+        self, robot_id: str, max_buffer: int = 512, window: int = 64, max_buffer_cells: int = 1 << 21
+    ) -> None:
         self.window = window
         self._digests: OrderedDict[int, bytes] = OrderedDict()  # seq -> digest, last `window`
         self.robot_id = robot_id
@@ -98,7 +103,9 @@ class GridReplica:
         self.last_stamp_ns: int | None = None
         # Deltas waiting for a snapshot: while empty or stale, those that came meanwhile;
         # while synced, only deltas far ahead (a gap or a new map makes it stale).
-        self._buffer: deque[GridDelta] = deque(maxlen=max_buffer)
+        self._buffer: deque[GridDelta] = deque()
+        self._buffered_cells = 0
+        self.max_buffer, self.max_buffer_cells = max_buffer, max_buffer_cells
 
     @property
     def needs_snapshot(self) -> bool:
@@ -111,6 +118,12 @@ class GridReplica:
         since its last snapshot: it may have missed more than ``window`` deltas (a long
         outage), or the delta was forged. Its grid is still used meanwhile."""
         return self.state is ReplicaState.SYNCED and bool(self._buffer)
+
+    @property
+    def buffered_cells(self) -> int:
+        """Cells held by the deltas waiting for a snapshot (bounded by ``max_buffer_cells``,
+        but for the newest delta alone)."""
+        return self._buffered_cells
 
     @property
     def wants_snapshot(self) -> bool:
@@ -135,7 +148,7 @@ class GridReplica:
             return True
         self.counters.snapshots_not_newer += 1
         self.counters.discarded += len(self._buffer)
-        self._buffer.clear()
+        self._clear_buffer()
         return False
 
     def on_delta(self, delta: GridDelta) -> DeltaOutcome:
@@ -195,7 +208,7 @@ class GridReplica:
         # beyond a hole: the snapshot is the truth. A real newer map shows itself again
         # with its next delta, which asks for that map's snapshot.
         self.counters.discarded += len(self._buffer) - followed
-        self._buffer.clear()
+        self._clear_buffer()
 
     def _apply(self, delta: GridDelta) -> None:
         assert self.grid is not None
@@ -212,9 +225,17 @@ class GridReplica:
         self._buffer_delta(delta)
 
     def _buffer_delta(self, delta: GridDelta) -> None:
-        if len(self._buffer) == self._buffer.maxlen:
-            self.counters.buffer_overflows += 1
         self._buffer.append(delta)
+        self._buffered_cells += len(delta.cells)
+        while len(self._buffer) > 1 and (
+            len(self._buffer) > self.max_buffer or self._buffered_cells > self.max_buffer_cells
+        ):
+            self._buffered_cells -= len(self._buffer.popleft().cells)
+            self.counters.buffer_overflows += 1
+
+    def _clear_buffer(self) -> None:
+        self._buffer.clear()
+        self._buffered_cells = 0
 
     def _check_robot(self, robot_id: str) -> None:
         if robot_id != self.robot_id:

@@ -95,7 +95,8 @@ def test_messages_of_another_robot_are_refused() -> None:
         GridReplica("r2").on_delta(Mapper().scan())
 
 
-def forged(map_id: str, seq: int) -> GridDelta:
+def forged(map_id: str, seq: int, n: int = 1) -> GridDelta:
+    """A delta no mapper sent: ``n`` cells set to 15."""
     return GridDelta(
         robot_id="r1",
         map_id=map_id,
@@ -103,8 +104,8 @@ def forged(map_id: str, seq: int) -> GridDelta:
         stamp_ns=0,
         frame_id="map",
         cell_size_m=0.1,
-        cells=np.array([[500, 500]], dtype=np.int32),
-        values=np.array([15], dtype=np.uint8),
+        cells=np.array([[500 + i, 500] for i in range(n)], dtype=np.int32).reshape(n, 2),
+        values=np.full(n, 15, dtype=np.uint8),
     )
 
 
@@ -145,6 +146,21 @@ def test_a_replica_that_missed_more_than_its_window_catches_up_from_a_snapshot()
     assert replica.state is ReplicaState.SYNCED and not replica.wants_snapshot
     assert replica.seq == mapper.seq and replica.grid.same_as(mapper.grid)
     assert replica.on_delta(mapper.scan()) is DeltaOutcome.APPLIED
+
+
+def test_a_flood_of_large_forged_deltas_is_bounded_in_cells_and_costs_no_convergence() -> None:
+    mapper, replica = Mapper(), GridReplica("r1", max_buffer=512, max_buffer_cells=3000)
+    replica.on_snapshot(mapper.snapshot())
+    for k in range(50):  # far ahead: kept aside while synced, 1000 cells each
+        replica.on_delta(forged(mapper.map_id, 10_000 + k, 1000))
+    assert replica.buffered_cells <= 3000 and replica.counters.buffer_overflows == 47
+    assert replica.suspects_behind
+    replica.on_delta(forged(mapper.map_id, 20_000, 5000))
+    assert replica.buffered_cells == 5000  # one beyond the bound alone: the newest is kept
+    replica.offer_snapshot(mapper.snapshot())
+    assert not replica.wants_snapshot and replica.buffered_cells == 0
+    assert replica.on_delta(mapper.scan()) is DeltaOutcome.APPLIED
+    assert replica.grid.same_as(mapper.grid)
 
 
 def test_a_late_snapshot_is_not_taken_but_a_newer_one_is() -> None:
